@@ -1,0 +1,28 @@
+"""Shared fixtures. Importing lgps_jax first puts the safe XLA CPU flags in place before jax starts."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import lgps_jax  # noqa: F401  (sets XLA_FLAGS before jax is imported)
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED = Path(os.environ.get("LGPS_SHARED", REPO.parent / "shared"))
+CORNELL_ROOT = SHARED / "data" / "cornell"
+MENAGERIE_ROOT = SHARED / "menagerie"
+
+
+@pytest.fixture(scope="session")
+def cornell_root() -> Path:
+    if not (CORNELL_ROOT / "01").is_dir():
+        pytest.skip(f"Cornell data not found at {CORNELL_ROOT} (set LGPS_SHARED to the folder holding data/cornell)")
+    return CORNELL_ROOT
+
+
+@pytest.fixture(scope="session")
+def menagerie_root() -> Path:
+    if not (MENAGERIE_ROOT / "franka_emika_panda").is_dir():
+        pytest.skip(f"MuJoCo Menagerie not found at {MENAGERIE_ROOT} (set LGPS_SHARED)")
+    return MENAGERIE_ROOT
