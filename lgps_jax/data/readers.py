@@ -1,0 +1,96 @@
+"""File readers shared by the dataset loaders: RGB PNGs, float depth TIFFs and delimited label rows.
+
+Each reader checks what it read and raises :class:`DataError` naming the file, the value and
+what was expected, so that a loader never hands a malformed array to the pipeline.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import tifffile
+
+from lgps_jax.data.errors import DataError
+
+
+def require_file(path: Path) -> Path:
+    """Returns ``path`` if it is a file, else raises :class:`DataError`."""
+    if not path.is_file():
+        raise DataError(f"{path}: file not found (expected it next to the scene's other files)")
+    return path
+
+
+def read_rgb(path: Path, shape: tuple[int, int] | None = None) -> np.ndarray:
+    """Reads an 8-bit colour image as RGB ``(H, W, 3)`` uint8.
+
+    ``shape`` = expected ``(H, W)``, or ``None`` to accept any size.
+    """
+    # IMREAD_UNCHANGED so that a grey, 16-bit or RGBA file is reported rather than silently converted.
+    image = cv2.imread(str(require_file(path)), cv2.IMREAD_UNCHANGED)
+    if image is None:
+        raise DataError(f"{path}: OpenCV could not decode the image (corrupt or not an image file)")
+    if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
+        raise DataError(
+            f"{path}: image is {image.dtype} of shape {image.shape}; expected uint8 of shape (H, W, 3)"
+        )
+    if shape is not None and image.shape[:2] != tuple(shape):
+        raise DataError(f"{path}: image shape {image.shape}; expected {(*shape, 3)}")
+    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+
+
+def read_depth(path: Path, shape: tuple[int, int] | None = None) -> np.ndarray:
+    """Reads a single-channel depth TIFF as ``(H, W)`` float32 with every value finite.
+
+    ``shape`` = expected ``(H, W)``, or ``None`` to accept any size.
+    """
+    try:
+        depth = tifffile.imread(require_file(path))
+    except DataError:
+        raise
+    except Exception as err:  # tifffile raises several types for damaged files
+        raise DataError(f"{path}: could not read the TIFF ({type(err).__name__}: {err})") from err
+    if depth.dtype.kind not in "fiu" or depth.ndim != 2:
+        raise DataError(
+            f"{path}: depth is {depth.dtype} of shape {depth.shape}; expected a real (H, W) array"
+        )
+    if shape is not None and depth.shape != tuple(shape):
+        raise DataError(f"{path}: depth shape {depth.shape}; expected {tuple(shape)}")
+    depth = depth.astype(np.float32, copy=False)
+    bad = ~np.isfinite(depth)
+    if bad.any():
+        y, x = np.argwhere(bad)[0]
+        raise DataError(
+            f"{path}: depth has {int(bad.sum())} non-finite values (first {depth[y, x]} at row {y}, "
+            f"column {x}); expected finite depth everywhere (inpaint the holes first)"
+        )
+    return depth
+
+
+def read_rows(path: Path, n_columns: int, sep: str | None = None) -> np.ndarray:
+    """Reads a text file of numeric rows into ``(N, n_columns)`` float64; blank lines are ignored.
+
+    ``sep`` = the field separator (``None``: any whitespace). NaN and inf parse as such; callers
+    decide what to do with them. A row with the wrong field count or a non-number raises a
+    :class:`DataError` naming the file and the 1-based line number.
+    """
+    try:
+        text = require_file(path).read_text()
+    except UnicodeDecodeError as err:
+        raise DataError(f"{path}: not a text file ({err})") from err
+    rows = []
+    for number, line in enumerate(text.splitlines(), start=1):
+        if not line.strip():
+            continue
+        fields = line.split(sep)
+        try:
+            if len(fields) != n_columns:
+                raise ValueError
+            rows.append([float(field) for field in fields])
+        except ValueError:
+            raise DataError(
+                f"{path}, line {number}: {line!r}; expected {n_columns} numbers separated by "
+                f"{'whitespace' if sep is None else repr(sep)}"
+            ) from None
+    return np.asarray(rows, dtype=np.float64).reshape(-1, n_columns)

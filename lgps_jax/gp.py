@@ -1,0 +1,190 @@
+"""Preference GPs on latent codes: the SVGP classifier that scores candidates and the opening regressor.
+
+Classifier: a sparse variational GP (Hensman et al. 2015) with a Bernoulli (probit) likelihood,
+built from gpjax's pieces (ARD kernel, ``WhitenedVariationalGaussian``, the likelihood's
+Gauss-Hermite expected log-likelihood and the closed-form whitened KL) and fitted with optax inside
+``jax.jit``. The number of inducing points ``M`` is static; the labels come padded to a fixed
+length ``N`` with a boolean mask, so one compiled fit serves every label budget and
+``jax.vmap`` runs a whole sweep of budgets x replicates in one call:
+
+* the ELBO's data term sums only over masked-in labels;
+* inducing points start at the labels themselves (a random order of the valid ones), so with
+  ``n <= M`` labels the model is the full GP with inducing points = training points (the paper's
+  "a standard GP works under ~500 labels"), and with ``n > M`` it is a true SVGP whose inducing
+  inputs are learned;
+* unused inducing slots are parked far away (``_FAR``) where the kernel is exactly 0 against every
+  code: their block of ``K_zz`` decouples, their whitened ``q(v)`` stays at the prior with zero
+  gradient, and the fit equals the unpadded one (``tests/test_gp.py`` checks it).
+
+Opening regressor: a GP regression on the positive labels' openings (prior mean = their mean, or a
+configured default without positives), sharing the classifier's learned kernel, solved in closed
+form with the same masking.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from functools import partial
+from typing import Literal
+
+import equinox as eqx
+import gpjax as gpx
+import jax
+import jax.numpy as jnp
+import jax.scipy as jsp
+import optax
+from gpjax.parameters import val
+
+# Inducing slots without a label sit this far from the origin (latent codes are O(1)): the ARD
+# kernel between them and any code underflows to exactly 0 for every lengthscale below ~100.
+_FAR = 1e4
+
+
+@dataclasses.dataclass(frozen=True)
+class GPConfig:
+    """The preference GP (hashable: static under jit).
+
+    Attributes:
+      kernel: ``"rbf"`` or ``"matern52"`` (ARD lengthscales, one per latent dimension).
+      num_inducing: M; budgets up to M are exact (inducing = training points).
+      steps, learning_rate: Adam iterations and step size of the ELBO fit.
+      lengthscale: initial lengthscale, as a multiple of the labels' mean pairwise distance.
+      variance: initial kernel variance.
+      jitter: added to the diagonal of K_zz.
+      opening_noise: observation noise of the opening regressor, as a fraction of the openings' variance.
+      default_opening: opening (pixels) predicted when no positive label exists.
+    """
+
+    kernel: Literal["rbf", "matern52"] = "rbf"
+    num_inducing: int = 128
+    steps: int = 300
+    learning_rate: float = 0.05
+    lengthscale: float = 1.0
+    variance: float = 1.0
+    jitter: float = 1e-4
+    opening_noise: float = 0.1
+    default_opening: float = 50.0
+
+
+class PreferenceGP(eqx.Module):
+    """A fitted preference model: the variational family (classifier) and the opening data."""
+
+    q: gpx.variational_families.WhitenedVariationalGaussian
+    codes: jax.Array  # (N, D) labels' latent codes
+    opening_weights: jax.Array  # (N,) closed-form GP-regression weights, 0 off positives
+    opening_mean: jax.Array  # () prior mean opening
+
+
+def _kernel(config: GPConfig, lengthscale: jax.Array, variance: jax.Array):
+    cls = {"rbf": gpx.kernels.RBF, "matern52": gpx.kernels.Matern52}[config.kernel]
+    return cls(lengthscale=lengthscale, variance=variance, n_dims=lengthscale.shape[0])
+
+
+def _initial_family(codes, labels_mask, key, config: GPConfig):
+    n, d = codes.shape
+    m = labels_mask.astype(codes.dtype)
+    pair = m[:, None] * m[None, :] * (1.0 - jnp.eye(n))
+    dist = jnp.sqrt(jnp.sum(jnp.square(codes[:, None] - codes[None, :]), -1) + 1e-12)
+    mean_dist = jnp.where(pair.sum() > 0, jnp.sum(pair * dist) / jnp.maximum(pair.sum(), 1.0), jnp.sqrt(2.0 * d))
+    lengthscale = jnp.full((d,), config.lengthscale * mean_dist, codes.dtype)
+
+    # Valid labels first, in random order; the first M become the inducing inputs.
+    order = jnp.argsort(jnp.where(labels_mask, 0.0, 1.0) + jax.random.uniform(key, (n,)) * 0.5)
+    slots = order[: config.num_inducing] if n >= config.num_inducing else jnp.concatenate(
+        [order, jnp.full((config.num_inducing - n,), -1)])
+    used = (slots >= 0) & labels_mask[jnp.clip(slots, 0)]
+    far = _FAR * (1.0 + jnp.arange(config.num_inducing, dtype=codes.dtype))[:, None] * jnp.ones((1, d), codes.dtype)
+    z = jnp.where(used[:, None], codes[jnp.clip(slots, 0)], far)
+
+    prior = gpx.gps.Prior(mean_function=gpx.mean_functions.Zero(),
+                          kernel=_kernel(config, lengthscale, jnp.asarray(config.variance, codes.dtype)),
+                          jitter=config.jitter)
+    posterior = prior * gpx.likelihoods.Bernoulli()
+    return gpx.variational_families.WhitenedVariationalGaussian(model=posterior, inducing_inputs=z), used
+
+
+def negative_elbo(q, codes, labels, labels_mask):
+    """-ELBO of the classifier on padded labels: codes (N, D), labels (N,) in {0, 1}, mask (N,)."""
+    qx = q.condition(None)(codes, covariance="diagonal")
+    ell = q.model.likelihood.expected_log_likelihood(labels[:, None], qx.mean[:, None], qx.variance[:, None])
+    return -(jnp.sum(jnp.where(labels_mask, ell.reshape(-1), 0.0)) - q.prior_kl())
+
+
+def _trainable_spec(q, learn_inducing):
+    spec = jax.tree.map(eqx.is_inexact_array, q)
+    return eqx.tree_at(lambda t: t.inducing_inputs, spec, replace=jax.tree.map(lambda _: learn_inducing, spec.inducing_inputs))
+
+
+@partial(jax.jit, static_argnames="config")
+def fit(codes, labels, labels_mask, openings, key, config: GPConfig = GPConfig()) -> PreferenceGP:
+    """Fits the preference model to padded labels.
+
+    Args:
+      codes: ``(N, D)`` latent codes of the labeled grasps.
+      labels: ``(N,)`` 1 for positive, 0 for negative.
+      labels_mask: ``(N,)`` bool, False on padding.
+      openings: ``(N,)`` gripper openings (pixels) of the labels (used on positives only).
+      key: PRNG key (inducing-point order).
+
+    Returns a :class:`PreferenceGP`; vmap this function over leading axes of every argument but
+    ``config`` to fit many label sets at once.
+    """
+    codes = jnp.asarray(codes, jnp.float32)
+    labels = jnp.asarray(labels, jnp.float32)
+    labels_mask = jnp.asarray(labels_mask, bool)
+    q0, _ = _initial_family(codes, labels_mask, key, config)
+    learn_inducing = codes.shape[0] > config.num_inducing
+    params, static = eqx.partition(q0, _trainable_spec(q0, learn_inducing))
+    optimizer = optax.adam(config.learning_rate)
+
+    def loss(p):
+        return negative_elbo(eqx.combine(p, static), codes, labels, labels_mask)
+
+    def step(carry, _):
+        p, state = carry
+        value, grads = jax.value_and_grad(loss)(p)
+        # No label at all: leave the prior untouched (the ELBO is then the KL alone).
+        grads = jax.tree.map(lambda g: jnp.where(labels_mask.any(), g, 0.0), grads)
+        updates, state = optimizer.update(grads, state, p)
+        return (optax.apply_updates(p, updates), state), value
+
+    (params, _), _ = jax.lax.scan(step, (params, optimizer.init(params)), None, length=config.steps)
+    q = eqx.combine(params, static)
+    weights, mean = _opening_solve(q, codes, openings, labels_mask & (labels > 0.5), config)
+    return PreferenceGP(q=q, codes=codes, opening_weights=weights, opening_mean=mean)
+
+
+def _opening_solve(q, codes, openings, positive_mask, config: GPConfig):
+    openings = jnp.asarray(openings, jnp.float32)
+    m = positive_mask.astype(jnp.float32)
+    count = m.sum()
+    mean = jnp.where(count > 0, jnp.sum(m * openings) / jnp.maximum(count, 1.0), config.default_opening)
+    spread = jnp.sum(m * jnp.square(openings - mean)) / jnp.maximum(count, 1.0)
+    spread = jnp.maximum(spread, 1.0)  # one positive, or all equal: still a proper prior (1 px^2)
+    kernel = q.model.prior.kernel
+    corr = kernel.gram(codes).as_matrix() / val(kernel.variance)
+    k = spread * corr * m[:, None] * m[None, :] + jnp.diag(1.0 - m) + config.opening_noise * spread * jnp.eye(codes.shape[0])
+    weights = jsp.linalg.cho_solve(jsp.linalg.cho_factor(k, lower=True), m * (openings - mean))
+    return weights * m * spread, mean
+
+
+@jax.jit
+def predict(model: PreferenceGP, codes: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """Scores new codes ``(M, D)``.
+
+    Returns ``(probability, latent_mean, latent_variance)``, each ``(M,)``: the probability that the
+    expert would choose each grasp, Phi(mu / sqrt(1 + var)), and the latent GP's moments (for
+    uncertainty-driven queries).
+    """
+    qx = model.q.condition(None)(codes, covariance="diagonal")
+    mean, variance = qx.mean.reshape(-1), qx.variance.reshape(-1)
+    prob = jsp.stats.norm.cdf(mean / jnp.sqrt(1.0 + variance))
+    return prob, mean, variance
+
+
+@jax.jit
+def predict_opening(model: PreferenceGP, codes: jax.Array) -> jax.Array:
+    """Gripper openings (M,) in pixels for codes (M, D), from the positives' GP regression."""
+    kernel = model.q.model.prior.kernel
+    cross = kernel.cross_covariance(codes, model.codes) / val(kernel.variance)
+    return model.opening_mean + cross @ model.opening_weights

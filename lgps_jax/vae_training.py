@@ -1,0 +1,263 @@
+"""Training the beta-VAE on unlabeled grasp patches, cut on the fly from scene images.
+
+The training set is a table of candidate poses ``(P, 4)`` = [scene index, x, y, theta] over a stack
+of 7-channel scene images ``(S, H, W, 7)``. Each candidate contributes ``augment_copies`` patches:
+itself and copies shifted and turned by small random amounts (drawn once, seeded), so the set has a
+fixed, countable size. Patches are cut inside the jit-compiled step from images that stay on the
+device: 40,000 cached float32 patches would take 18 GB, and cutting a batch of 64 costs far less
+than the step itself. Train/validation is a split of candidates (not of patches), so augmented
+copies of one candidate never straddle it.
+
+The loop is plain Python around a compiled multi-step function (``lax.scan`` over a chunk of
+batches), with a tqdm progress bar, validation loss per epoch, early stopping, and an atomic
+checkpoint after every epoch from which ``train_vae(..., resume=True)`` continues.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from functools import partial
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from flax import nnx
+from tqdm.auto import tqdm
+
+from lgps_jax import checkpoint
+from lgps_jax.patches import PatchConfig, extract_patches
+from lgps_jax.vae import VAE, VAEConfig, init_vae, loss_terms, vae_graphdef
+
+TRAIN_STATE_KIND = "lgps_jax.vae_train_state"
+MODEL_KIND = "lgps_jax.vae"
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """How the VAE is trained (the paper: Adam 1e-3, batch 64, 70/30 split)."""
+
+    batch_size: int = 64
+    learning_rate: float = 1e-3
+    max_epochs: int = 40
+    patience: int = 5
+    val_fraction: float = 0.3
+    augment_copies: int = 2
+    shift_std_px: float = 3.0
+    rotation_std: float = 0.15
+    steps_per_call: int = 25
+    seed: int = 0
+
+
+@dataclasses.dataclass(frozen=True)
+class PatchTable:
+    """Poses of the training patches: ``poses (P, 4)`` float32 [scene index, x, y, theta]."""
+
+    poses: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.poses)
+
+
+def build_tables(candidates: np.ndarray, config: TrainConfig) -> tuple[PatchTable, PatchTable]:
+    """Candidate poses ``(C, 4)`` [scene, x, y, theta] -> augmented (train, validation) tables.
+
+    The validation table holds only unperturbed candidates (its loss is comparable across epochs);
+    the train table holds ``augment_copies`` patches per training candidate.
+    """
+    candidates = np.asarray(candidates, np.float32)
+    if candidates.ndim != 2 or candidates.shape[1] != 4 or len(candidates) < 2:
+        raise ValueError(
+            f"build_tables: candidates have shape {candidates.shape}; expected (C >= 2, 4) [scene, x, y, theta]"
+        )
+    rng = np.random.default_rng(config.seed)
+    order = rng.permutation(len(candidates))
+    n_val = max(1, int(round(config.val_fraction * len(candidates))))
+    val, train = candidates[order[:n_val]], candidates[order[n_val:]]
+    copies = [train]
+    for _ in range(config.augment_copies - 1):
+        jitter = np.zeros_like(train)
+        jitter[:, 1:3] = rng.normal(0.0, config.shift_std_px, (len(train), 2))
+        jitter[:, 3] = rng.normal(0.0, config.rotation_std, len(train))
+        copies.append(train + jitter)
+    return PatchTable(np.concatenate(copies)), PatchTable(val)
+
+
+def _cut(images: jax.Array, poses: jax.Array, patch_config: PatchConfig) -> jax.Array:
+    """Patches ``(B, P, P, 7)`` for poses ``(B, 4)`` over images ``(S, H, W, 7)``."""
+    scene = poses[:, 0].astype(jnp.int32)
+
+    def one(s, pose):
+        return extract_patches(images[s], pose[None], patch_config)[0]
+
+    return jax.vmap(one)(scene, poses[:, 1:])
+
+
+@partial(jax.jit, static_argnames=("graphdef", "optimizer", "vae_config", "patch_config"))
+def _train_chunk(params, opt_state, images, batches, key, *, graphdef, optimizer, vae_config, patch_config):
+    """Runs one optimiser step per batch of ``batches (K, B, 4)``; returns params, state, losses (K,)."""
+
+    def step(carry, inputs):
+        params, opt_state = carry
+        poses, step_key = inputs
+        patches = _cut(images, poses, patch_config)
+
+        def objective(p):
+            return loss_terms(graphdef, p, patches, step_key, vae_config.beta)["loss"]
+
+        loss, grads = jax.value_and_grad(objective)(params)
+        updates, opt_state = optimizer.update(grads, opt_state, params)
+        return (optax.apply_updates(params, updates), opt_state), loss
+
+    keys = jax.random.split(key, batches.shape[0])
+    (params, opt_state), losses = jax.lax.scan(step, (params, opt_state), (batches, keys))
+    return params, opt_state, losses
+
+
+@partial(jax.jit, static_argnames=("graphdef", "vae_config", "patch_config"))
+def _eval_batch(params, images, poses, key, *, graphdef, vae_config, patch_config):
+    patches = _cut(images, poses, patch_config)
+    return loss_terms(graphdef, params, patches, key, vae_config.beta)
+
+
+def evaluate(params, images, table: PatchTable, vae_config: VAEConfig, patch_config: PatchConfig,
+             batch_size: int = 256, seed: int = 0) -> dict[str, float]:
+    """Mean loss terms over a whole table (a fixed key, so epochs are comparable)."""
+    graphdef = vae_graphdef(vae_config)
+    totals, count = {}, 0
+    key = jax.random.key(seed)
+    for start in range(0, len(table), batch_size):
+        poses = jnp.asarray(table.poses[start : start + batch_size])
+        terms = _eval_batch(params, images, poses, key, graphdef=graphdef, vae_config=vae_config,
+                            patch_config=patch_config)
+        n = poses.shape[0]
+        for k, v in terms.items():
+            totals[k] = totals.get(k, 0.0) + float(v) * n
+        count += n
+    return {k: v / count for k, v in totals.items()}
+
+
+def train_vae(
+    images: jax.Array,
+    candidates: np.ndarray,
+    vae_config: VAEConfig,
+    train_config: TrainConfig,
+    patch_config: PatchConfig = PatchConfig(),
+    checkpoint_path: str | Path | None = None,
+    resume: bool = True,
+    progress: bool = True,
+) -> tuple[nnx.State, dict]:
+    """Trains a VAE; returns the best parameters (lowest validation loss) and the run's history.
+
+    Args:
+      images: ``(S, H, W, 7)`` scene images from ``make_image7``.
+      candidates: ``(C, 4)`` [scene index, x, y, theta] candidate poses.
+      checkpoint_path: where the training state is saved after every epoch; with ``resume`` an
+        existing file there is loaded and training continues from it.
+    """
+    if images.ndim != 4 or images.shape[-1] != vae_config.channels:
+        raise ValueError(f"train_vae: images have shape {images.shape}; expected (S, H, W, {vae_config.channels})")
+    if patch_config.size != vae_config.patch_size:
+        raise ValueError(
+            f"train_vae: PatchConfig.size={patch_config.size} differs from VAEConfig.patch_size={vae_config.patch_size}"
+        )
+    train_table, val_table = build_tables(candidates, train_config)
+    if len(train_table) < train_config.batch_size:
+        raise ValueError(
+            f"train_vae: {len(train_table)} training patches; expected at least one batch of {train_config.batch_size}"
+        )
+    graphdef, params = init_vae(vae_config, train_config.seed)
+    optimizer = optax.adam(train_config.learning_rate)
+    opt_state = optimizer.init(params)
+    state = {"params": params, "opt_state": opt_state, "best_params": params}
+    history = {"epoch": [], "train_loss": [], "val_loss": [], "val_recon": [], "val_kl": [], "seconds": []}
+    start_epoch, best_val, bad_epochs = 0, float("inf"), 0
+    meta_expected = {"vae_config": dataclasses.asdict(vae_config), "train_config": dataclasses.asdict(train_config),
+                     "patch_config": dataclasses.asdict(patch_config)}
+    if checkpoint_path is not None and resume and Path(checkpoint_path).exists():
+        state, meta = checkpoint.load(checkpoint_path, TRAIN_STATE_KIND, state)
+        saved = {k: meta[k] for k in meta_expected}
+        if not json_equal(saved, meta_expected):
+            raise checkpoint.CheckpointError(
+                f"checkpoint {checkpoint_path} was written for other configs ({saved}); expected {meta_expected}"
+            )
+        history, start_epoch = meta["history"], meta["epoch"] + 1
+        best_val, bad_epochs = meta["best_val"], meta["bad_epochs"]
+
+    images = jnp.asarray(images)
+    n_steps = len(train_table) // train_config.batch_size
+    chunk = max(1, min(train_config.steps_per_call, n_steps))
+    n_chunks = n_steps // chunk
+    key = jax.random.key(train_config.seed + 1)
+    for epoch in range(start_epoch, train_config.max_epochs):
+        if bad_epochs >= train_config.patience:
+            break
+        t0 = time.perf_counter()
+        rng = np.random.default_rng((train_config.seed, epoch))
+        order = rng.permutation(len(train_table))[: n_chunks * chunk * train_config.batch_size]
+        batches = train_table.poses[order].reshape(n_chunks, chunk, train_config.batch_size, 4)
+        params, opt_state = state["params"], state["opt_state"]
+        losses = []
+        bar = tqdm(range(n_chunks), desc=f"epoch {epoch}", disable=not progress, leave=False)
+        for c in bar:
+            key, sub = jax.random.split(jax.random.fold_in(key, epoch))
+            params, opt_state, chunk_losses = _train_chunk(
+                params, opt_state, images, jnp.asarray(batches[c]), sub, graphdef=graphdef,
+                optimizer=optimizer, vae_config=vae_config, patch_config=patch_config)
+            losses.append(np.asarray(chunk_losses))
+            bar.set_postfix(loss=f"{float(losses[-1].mean()):.1f}")
+        val = evaluate(params, images, val_table, vae_config, patch_config)
+        train_loss = float(np.concatenate(losses).mean())
+        improved = val["loss"] < best_val
+        best_val = min(best_val, val["loss"])
+        bad_epochs = 0 if improved else bad_epochs + 1
+        state = {"params": params, "opt_state": opt_state,
+                 "best_params": params if improved else state["best_params"]}
+        for k, v in (("epoch", epoch), ("train_loss", train_loss), ("val_loss", val["loss"]),
+                     ("val_recon", val["recon"]), ("val_kl", val["kl"]), ("seconds", time.perf_counter() - t0)):
+            history[k].append(v)
+        if progress:
+            tqdm.write(f"epoch {epoch}: train {train_loss:.2f}  val {val['loss']:.2f} "
+                       f"(recon {val['recon']:.2f}, kl {val['kl']:.2f})  {history['seconds'][-1]:.1f}s"
+                       + ("  *" if improved else ""))
+        if checkpoint_path is not None:
+            checkpoint.save(checkpoint_path, TRAIN_STATE_KIND, state,
+                            {**meta_expected, "history": history, "epoch": epoch, "best_val": best_val,
+                             "bad_epochs": bad_epochs})
+    history.update(n_train_patches=len(train_table), n_val_patches=len(val_table), best_val_loss=best_val)
+    return state["best_params"], history
+
+
+def json_equal(a, b) -> bool:
+    """Compares config dicts after a JSON round trip (tuples come back as lists)."""
+    return json.loads(json.dumps(a)) == json.loads(json.dumps(b))
+
+
+def _config_from_dict(cls, d: dict):
+    return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
+
+
+def save_model(path: str | Path, params: nnx.State, vae_config: VAEConfig, patch_config: PatchConfig,
+               meta: dict | None = None) -> None:
+    """Writes a trained VAE (parameters + the configs needed to use it) atomically."""
+    checkpoint.save(path, MODEL_KIND, params, {"vae_config": dataclasses.asdict(vae_config),
+                                               "patch_config": dataclasses.asdict(patch_config), **(meta or {})})
+
+
+def load_model(path: str | Path) -> tuple[nnx.State, VAEConfig, PatchConfig, dict]:
+    """Reads a VAE written by :func:`save_model`: ``(params, vae_config, patch_config, meta)``.
+
+    A missing, corrupt or mismatched file raises ``CheckpointError`` naming it.
+    """
+    meta = checkpoint.read_meta(path, MODEL_KIND)
+    try:
+        vae_config = _config_from_dict(VAEConfig, meta["vae_config"])
+        patch_config = _config_from_dict(PatchConfig, meta["patch_config"])
+    except (KeyError, TypeError, ValueError) as e:
+        raise checkpoint.CheckpointError(f"VAE model {path} has unusable configs: {e}") from e
+    template = nnx.split(nnx.eval_shape(lambda: VAE(vae_config, rngs=nnx.Rngs(0))))[1]
+    params, meta = checkpoint.load(path, MODEL_KIND, template)
+    return params, vae_config, patch_config, meta
