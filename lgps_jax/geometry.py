@@ -27,7 +27,9 @@ DEFAULT_HEIGHT = 38.0
 def wrap_angle(theta):
     """Wraps angles to ``[-pi/2, pi/2)`` (a grasp is symmetric under a half turn)."""
     xp = jnp if isinstance(theta, jnp.ndarray) else np
-    return xp.mod(theta + np.pi / 2, np.pi) - np.pi / 2
+    wrapped = xp.mod(theta + np.pi / 2, np.pi) - np.pi / 2
+    # Just below -pi/2 (+ k pi), mod rounds up to exactly pi and gives +pi/2: the same angle, out of range.
+    return xp.where(wrapped >= np.pi / 2, wrapped - np.pi, wrapped)
 
 
 def closing_axis(theta):

@@ -67,12 +67,18 @@ class GPConfig:
 
 
 class PreferenceGP(eqx.Module):
-    """A fitted preference model: the variational family (classifier) and the opening data."""
+    """A fitted classifier: the whitened variational family, its kernel and q(u) included."""
 
     q: gpx.variational_families.WhitenedVariationalGaussian
+
+
+class OpeningGP(eqx.Module):
+    """A fitted opening regressor: GP-regression weights on the labels' codes."""
+
+    kernel: gpx.kernels.AbstractKernel
     codes: jax.Array  # (N, D) labels' latent codes
-    opening_weights: jax.Array  # (N,) closed-form GP-regression weights, 0 off positives
-    opening_mean: jax.Array  # () prior mean opening
+    weights: jax.Array  # (N,) closed-form weights, 0 off positives
+    mean: jax.Array  # () prior mean opening (pixels)
 
 
 def _kernel(config: GPConfig, lengthscale: jax.Array, variance: jax.Array):
@@ -80,14 +86,20 @@ def _kernel(config: GPConfig, lengthscale: jax.Array, variance: jax.Array):
     return cls(lengthscale=lengthscale, variance=variance, n_dims=lengthscale.shape[0])
 
 
-def _initial_family(codes, labels_mask, key, config: GPConfig):
+def heuristic_kernel(codes, labels_mask, config: GPConfig):
+    """The kernel a fit starts from: lengthscale = ``config.lengthscale`` x the labels' mean distance."""
     n, d = codes.shape
     m = labels_mask.astype(codes.dtype)
     pair = m[:, None] * m[None, :] * (1.0 - jnp.eye(n))
-    dist = jnp.sqrt(jnp.sum(jnp.square(codes[:, None] - codes[None, :]), -1) + 1e-12)
+    sq = jnp.sum(jnp.square(codes), -1)
+    dist = jnp.sqrt(jnp.maximum(sq[:, None] + sq[None, :] - 2.0 * codes @ codes.T, 0.0) + 1e-12)
     mean_dist = jnp.where(pair.sum() > 0, jnp.sum(pair * dist) / jnp.maximum(pair.sum(), 1.0), jnp.sqrt(2.0 * d))
     lengthscale = jnp.full((d,), config.lengthscale * mean_dist, codes.dtype)
+    return _kernel(config, lengthscale, jnp.asarray(config.variance, codes.dtype))
 
+
+def _initial_family(codes, labels_mask, key, config: GPConfig):
+    n, d = codes.shape
     # Valid labels first, in random order; the first M become the inducing inputs.
     order = jnp.argsort(jnp.where(labels_mask, 0.0, 1.0) + jax.random.uniform(key, (n,)) * 0.5)
     slots = order[: config.num_inducing] if n >= config.num_inducing else jnp.concatenate(
@@ -96,8 +108,7 @@ def _initial_family(codes, labels_mask, key, config: GPConfig):
     far = _FAR * (1.0 + jnp.arange(config.num_inducing, dtype=codes.dtype))[:, None] * jnp.ones((1, d), codes.dtype)
     z = jnp.where(used[:, None], codes[jnp.clip(slots, 0)], far)
 
-    prior = gpx.gps.Prior(mean_function=gpx.mean_functions.Zero(),
-                          kernel=_kernel(config, lengthscale, jnp.asarray(config.variance, codes.dtype)),
+    prior = gpx.gps.Prior(mean_function=gpx.mean_functions.Zero(), kernel=heuristic_kernel(codes, labels_mask, config),
                           jitter=config.jitter)
     posterior = prior * gpx.likelihoods.Bernoulli()
     return gpx.variational_families.WhitenedVariationalGaussian(model=posterior, inducing_inputs=z), used
@@ -116,14 +127,13 @@ def _trainable_spec(q, learn_inducing):
 
 
 @partial(jax.jit, static_argnames="config")
-def fit(codes, labels, labels_mask, openings, key, config: GPConfig = GPConfig()) -> PreferenceGP:
-    """Fits the preference model to padded labels.
+def fit(codes, labels, labels_mask, key, config: GPConfig = GPConfig()) -> PreferenceGP:
+    """Fits the classifier to padded labels.
 
     Args:
       codes: ``(N, D)`` latent codes of the labeled grasps.
       labels: ``(N,)`` 1 for positive, 0 for negative.
       labels_mask: ``(N,)`` bool, False on padding.
-      openings: ``(N,)`` gripper openings (pixels) of the labels (used on positives only).
       key: PRNG key (inducing-point order).
 
     Returns a :class:`PreferenceGP`; vmap this function over leading axes of every argument but
@@ -149,23 +159,28 @@ def fit(codes, labels, labels_mask, openings, key, config: GPConfig = GPConfig()
         return (optax.apply_updates(p, updates), state), value
 
     (params, _), _ = jax.lax.scan(step, (params, optimizer.init(params)), None, length=config.steps)
-    q = eqx.combine(params, static)
-    weights, mean = _opening_solve(q, codes, openings, labels_mask & (labels > 0.5), config)
-    return PreferenceGP(q=q, codes=codes, opening_weights=weights, opening_mean=mean)
+    return PreferenceGP(q=eqx.combine(params, static))
 
 
-def _opening_solve(q, codes, openings, positive_mask, config: GPConfig):
+@partial(jax.jit, static_argnames="config")
+def fit_opening(codes, openings, positive_mask, kernel, config: GPConfig = GPConfig()) -> OpeningGP:
+    """GP regression of the openings ``(N,)`` of the masked-in positives on their codes ``(N, D)``.
+
+    ``kernel`` gives the correlation structure (the classifier's learned kernel,
+    ``model.q.model.prior.kernel``); the signal variance is the openings' own, the prior mean their
+    mean (``config.default_opening`` without positives), the noise ``config.opening_noise`` of it.
+    """
+    codes = jnp.asarray(codes, jnp.float32)
     openings = jnp.asarray(openings, jnp.float32)
     m = positive_mask.astype(jnp.float32)
     count = m.sum()
     mean = jnp.where(count > 0, jnp.sum(m * openings) / jnp.maximum(count, 1.0), config.default_opening)
     spread = jnp.sum(m * jnp.square(openings - mean)) / jnp.maximum(count, 1.0)
     spread = jnp.maximum(spread, 1.0)  # one positive, or all equal: still a proper prior (1 px^2)
-    kernel = q.model.prior.kernel
     corr = kernel.gram(codes).as_matrix() / val(kernel.variance)
     k = spread * corr * m[:, None] * m[None, :] + jnp.diag(1.0 - m) + config.opening_noise * spread * jnp.eye(codes.shape[0])
     weights = jsp.linalg.cho_solve(jsp.linalg.cho_factor(k, lower=True), m * (openings - mean))
-    return weights * m * spread, mean
+    return OpeningGP(kernel=kernel, codes=codes, weights=weights * m * spread, mean=mean)
 
 
 @jax.jit
@@ -183,8 +198,7 @@ def predict(model: PreferenceGP, codes: jax.Array) -> tuple[jax.Array, jax.Array
 
 
 @jax.jit
-def predict_opening(model: PreferenceGP, codes: jax.Array) -> jax.Array:
-    """Gripper openings (M,) in pixels for codes (M, D), from the positives' GP regression."""
-    kernel = model.q.model.prior.kernel
-    cross = kernel.cross_covariance(codes, model.codes) / val(kernel.variance)
-    return model.opening_mean + cross @ model.opening_weights
+def predict_opening(model: OpeningGP, codes: jax.Array) -> jax.Array:
+    """Gripper openings (M,) in pixels for codes (M, D)."""
+    cross = model.kernel.cross_covariance(codes, model.codes) / val(model.kernel.variance)
+    return model.mean + cross @ model.weights

@@ -1,0 +1,81 @@
+"""What every experiment script shares: where the data is, cached candidates, the machine's description."""
+
+from __future__ import annotations
+
+import platform
+import warnings
+import zlib
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+DEFAULT_CORNELL = REPO.parent / "shared" / "data" / "cornell"
+
+
+def load_scenes(root: str | Path | None = None, pack: str | Path | None = None):
+    """Scenes from a Cornell-layout folder, or from a scene pack when ``pack`` is given."""
+    from lgps_jax.data import load_cornell
+    from lgps_jax.data.pack import load_pack
+
+    if pack is not None:
+        return load_pack(pack)
+    with warnings.catch_warnings():
+        # The two NaN rectangles of folder 01 are reported once by the loader's own tests.
+        warnings.simplefilter("ignore")
+        return load_cornell(root or DEFAULT_CORNELL)
+
+
+def scene_seed(scene_id: str) -> int:
+    """A stable per-scene seed (the same candidates whatever subset of scenes is loaded)."""
+    return zlib.crc32(scene_id.encode())
+
+
+def scene_candidates(scenes, cache: str | Path | None = None, root: str | Path | None = None):
+    """Candidates ``[(N_i, 3)]`` of every scene, read from / written to an ``.npz`` cache.
+
+    Computed with the Cornell generator (MOG2 cue from ``root/backgrounds`` when it exists).
+    """
+    from lgps_jax.candidates import CandidateConfig, NoObjectError, cornell_background_dir, generate
+
+    if cache is not None and Path(cache).exists():
+        with np.load(cache) as f:
+            if all(s.scene_id in f for s in scenes):
+                return [f[s.scene_id] for s in scenes]
+    bg = cornell_background_dir(root or DEFAULT_CORNELL)
+    config = CandidateConfig(background_dir=str(bg) if bg else None)
+    out = []
+    for s in scenes:
+        try:
+            out.append(generate(s.rgb, s.depth, config, seed=scene_seed(s.scene_id)))
+        except NoObjectError as e:
+            warnings.warn(f"{s.scene_id}: {e}; the scene gets no candidates")
+            out.append(np.zeros((0, 3), np.float32))
+    if cache is not None:
+        Path(cache).parent.mkdir(parents=True, exist_ok=True)
+        np.savez_compressed(cache, **{s.scene_id: c for s, c in zip(scenes, out)})
+    return out
+
+
+def machine_info() -> dict:
+    """Platform, accelerator and package versions, for every results file."""
+    import importlib.metadata as md
+
+    import jax
+
+    versions = {}
+    for pkg in ("jax", "jaxlib", "flax", "optax", "gpjax", "numpy", "opencv-python-headless", "mujoco", "mujoco-mjx"):
+        try:
+            versions[pkg] = md.version(pkg)
+        except md.PackageNotFoundError:
+            versions[pkg] = None
+    devices = jax.devices()
+    return {
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        "processor": platform.processor() or platform.machine(),
+        "cpu_count": __import__("os").cpu_count(),
+        "backend": jax.default_backend(),
+        "devices": [d.device_kind for d in devices],
+        "versions": versions,
+    }

@@ -1,0 +1,201 @@
+"""Training several baseline networks at once: a jitted Adam step vmapped over independent runs.
+
+A *run* is one network trained on its own labels (one budget x replicate of the LGPS protocol).
+All runs of a call share one image stack ``(U, H, W, 4)`` = [r, g, b, depth] and differ in their
+:class:`Targets` (padded to common sizes), their initial weights and their random augmentation;
+``jax.vmap`` over the runs turns many small trainings into one accelerator-sized batch. Each run
+keeps the weights of its lowest validation loss and stops improving them after
+``config.patience`` validations without progress (the others go on; a call ends when all
+are done or after ``config.steps``, rounded up to a multiple of ``config.eval_every``).
+
+Networks are handled functionally (``nnx.split`` once, ``nnx.merge`` inside the traced step), so
+weights, batch-norm statistics and optimiser state are plain array pytrees (``nnx.as_pure``: nnx
+Variables may not be mutated across trace levels, as under ``grad`` inside ``scan``) with a
+leading run axis.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from flax import nnx
+
+from lgps_jax.baselines.augment import make_example
+from lgps_jax.baselines.config import BaselineConfig
+from lgps_jax.baselines.ggcnn import GGCNN
+from lgps_jax.baselines.grconvnet import GRConvNet
+
+
+class Targets(NamedTuple):
+    """The drawn positives of a padded set of scenes (leading run axis ``(R, ...)`` when batched).
+
+    scene: ``(N,)`` int32 index into the image stack; grasps: ``(N, K, 5)`` in scene coordinates;
+    mask: ``(N, K)`` bool, False on padding. A row with no True is a padding scene.
+    """
+
+    scene: jax.Array
+    grasps: jax.Array
+    mask: jax.Array
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainedBaselines:
+    """The best weights of ``R`` runs: ``params`` / ``stats`` (batch norm) carry a leading ``(R,)``.
+
+    ``train_loss (E, R)``: mean training loss over the steps before each of the E validations;
+    ``val_history (E, R)``: validation loss at each validation (NaN for runs without a validation
+    fold); ``best_step (R,)``: training step of the kept weights.
+    """
+
+    config: BaselineConfig
+    graphdef: nnx.GraphDef
+    params: nnx.State
+    stats: nnx.State
+    train_loss: np.ndarray
+    val_history: np.ndarray
+    best_step: np.ndarray
+
+
+def make_model(config: BaselineConfig, rngs: nnx.Rngs) -> nnx.Module:
+    """The network ``config.arch`` names, freshly initialised."""
+    if config.arch == "ggcnn":
+        return GGCNN(config.in_channels, rngs=rngs)
+    return GRConvNet(config.in_channels, config.channels, config.n_residual, rngs=rngs)
+
+
+def apply(graphdef, params, stats, inputs, train: bool):
+    """Maps ``(N, S, S, 4)`` of inputs ``(N, S, S, C)`` and the updated batch-norm statistics."""
+    model = nnx.merge(graphdef, params, stats)
+    if not train:
+        model.eval()
+    return model(inputs), nnx.as_pure(nnx.state(model, nnx.BatchStat))
+
+
+def map_loss(config: BaselineConfig, maps, targets):
+    """Both papers' loss: per-map mean (MSE or smooth L1), summed over the 4 maps; ``(..., 4)`` -> ``()``."""
+    if config.loss == "mse":
+        per_pixel = optax.squared_error(maps, targets)
+    else:
+        per_pixel = optax.huber_loss(maps, targets, delta=1.0)  # = PyTorch's smooth_l1_loss
+    return per_pixel.reshape(-1, 4).mean(axis=0).sum()
+
+
+def _optimizer(config: BaselineConfig):
+    return optax.adam(config.lr)
+
+
+def _sample_batch(config: BaselineConfig, images, targets: Targets, key):
+    """A random augmented batch (inputs ``(B, S, S, C)``, targets ``(B, S, S, 4)``) of one run."""
+    key_pick, key_aug = jax.random.split(key)
+    present = targets.mask.any(axis=-1)
+    rows = jax.random.choice(key_pick, present.shape[0], (config.batch,), p=present / present.sum())
+    keys = jax.random.split(key_aug, config.batch)
+    example = functools.partial(make_example, config)
+    return jax.vmap(example)(images[targets.scene[rows]], targets.grasps[rows], targets.mask[rows], keys)
+
+
+@functools.partial(jax.jit, static_argnames=("config", "graphdef"))
+def _train_chunk(config: BaselineConfig, graphdef, images, targets: Targets, carry, keys):
+    """``config.eval_every`` steps of every run: ``carry`` = (params, stats, opt_state), ``keys (R, 2)``."""
+    tx = _optimizer(config)
+
+    def step(state, key, run_targets):
+        params, stats, opt_state = state
+        inputs, maps = _sample_batch(config, images, run_targets, key)
+
+        def loss_fn(p):
+            out, new_stats = apply(graphdef, p, stats, inputs, train=True)
+            return map_loss(config, out, maps), new_stats
+
+        (loss, stats), grads = jax.value_and_grad(loss_fn, has_aux=True)(params)
+        updates, opt_state = tx.update(grads, opt_state, params)
+        return (optax.apply_updates(params, updates), stats, opt_state), loss
+
+    def run(state, run_targets, key):
+        return jax.lax.scan(
+            lambda s, k: step(s, k, run_targets), state, jax.random.split(key, config.eval_every)
+        )
+
+    return jax.vmap(run)(carry, targets, keys)
+
+
+@functools.partial(jax.jit, static_argnames=("config", "graphdef"))
+def validation_loss(config: BaselineConfig, graphdef, images, targets: Targets, params, stats):
+    """Mean loss ``(R,)`` over each run's validation scenes, un-augmented crops; NaN where a run has none."""
+
+    def run(run_targets, run_params, run_stats):
+        def one(row):
+            scene, grasps, mask = row
+            inputs, maps = make_example(config, images[scene], grasps, mask)
+            out, _ = apply(graphdef, run_params, run_stats, inputs[None], train=False)
+            return map_loss(config, out[0], maps)
+
+        losses = jax.lax.map(one, run_targets, batch_size=config.batch)
+        present = run_targets.mask.any(axis=-1)
+        return jnp.where(present.any(), jnp.sum(losses * present) / jnp.maximum(present.sum(), 1), jnp.nan)
+
+    return jax.vmap(run)(targets, params, stats)
+
+
+def _keep_best(take, best, current):
+    """Per run, ``current`` where ``take (R,)`` else ``best``, leaf by leaf."""
+    return jax.tree.map(lambda b, c: jnp.where(take.reshape(-1, *([1] * (c.ndim - 1))), c, b), best, current)
+
+
+def train(config: BaselineConfig, images, train_targets: Targets, val_targets: Targets, key) -> TrainedBaselines:
+    """Trains ``R`` runs, each on its ``train_targets``, early-stopped on its ``val_targets``.
+
+    Args:
+      images: ``(U, H, W, 4)`` float32 [r (0-255), g, b, depth] scenes the targets index.
+      train_targets, val_targets: :class:`Targets` with a leading run axis ``(R, ...)``. A run
+        whose validation rows are all padding trains for all steps and keeps its last weights.
+      key: PRNG key; run ``r`` gets its own initialisation and augmentation stream.
+    """
+    images = jnp.asarray(images, jnp.float32)
+    if images.ndim != 4 or images.shape[-1] != 4:
+        raise ValueError(f"train: images must be (U, H, W, 4) [r, g, b, depth], got shape {images.shape}")
+    empty = ~np.asarray(train_targets.mask).any(axis=(1, 2))
+    if empty.any():
+        raise ValueError(f"train: runs {np.flatnonzero(empty).tolist()} have no positive grasp to train on")
+    n_runs = train_targets.mask.shape[0]
+    key_init, key_train = jax.random.split(key)
+
+    graphdef, _, _ = nnx.split(make_model(config, nnx.Rngs(0)), nnx.Param, nnx.BatchStat)
+
+    # Eager initialisation, one run after the other: each initialiser shape compiles once per process,
+    # whereas a jitted vmap of the whole initialisation recompiles (slowly) for every number of runs.
+    runs = [nnx.as_pure(nnx.split(make_model(config, nnx.Rngs(k)), nnx.Param, nnx.BatchStat)[1:]) for k in jax.random.split(key_init, n_runs)]
+    params, stats = jax.tree.map(lambda *leaves: jnp.stack(leaves), *runs)
+    carry = (params, stats, jax.vmap(_optimizer(config).init)(params))
+    best_params, best_stats = jax.tree.map(jnp.copy, (carry[0], carry[1]))
+    best_loss = jnp.full((n_runs,), jnp.inf)
+    has_val = np.asarray(val_targets.mask).any(axis=(1, 2))
+    bad = np.zeros(n_runs, int)
+    done = np.zeros(n_runs, bool)
+    best_step = np.zeros(n_runs, int)
+    history, train_loss = [], []
+    for chunk in range(max(1, math.ceil(config.steps / config.eval_every))):
+        keys = jax.random.split(jax.random.fold_in(key_train, chunk), n_runs)
+        carry, losses = _train_chunk(config, graphdef, images, train_targets, carry, keys)
+        train_loss.append(np.asarray(losses).mean(axis=1))
+        val = np.asarray(validation_loss(config, graphdef, images, val_targets, carry[0], carry[1]))
+        history.append(val)
+        improved = np.where(has_val, val < np.asarray(best_loss), True)
+        take = improved & ~done
+        best_params, best_stats = _keep_best(jnp.asarray(take), (best_params, best_stats), (carry[0], carry[1]))
+        best_loss = jnp.where(take, jnp.asarray(np.nan_to_num(val, nan=np.inf)), best_loss)
+        best_step = np.where(take, (chunk + 1) * config.eval_every, best_step)
+        bad = np.where(take, 0, np.where(done, bad, bad + 1))
+        done |= has_val & (bad >= config.patience)
+        if done.all():
+            break
+    return TrainedBaselines(
+        config, graphdef, best_params, best_stats, np.stack(train_loss), np.stack(history), best_step
+    )

@@ -1,0 +1,63 @@
+"""A compact single-file archive of scenes, for shipping a dataset to a remote (GPU) machine.
+
+RGB is stored as lossless WebP and depth as 16-bit PNG of ``round(depth / depth_step)``, so the
+only loss is depth quantisation to ``depth_step`` (1e-4 by default: Cornell's relative depth spans
+~0.03..2.04, simulated depth is in metres). The 100 Cornell scenes of folder 01 pack to ~50 MB,
+against ~160 MB raw. Labels, ids and paths travel exactly.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from lgps_jax.data.errors import DataError
+from lgps_jax.data.scene import Scene
+
+_MAX_DEPTH_CODE = np.iinfo(np.uint16).max
+
+
+def pack_scenes(scenes: list[Scene], path: str | Path, depth_step: float = 1e-4) -> None:
+    """Writes ``scenes`` to one ``.npz`` file at ``path``."""
+    arrays, index = {}, []
+    for i, s in enumerate(scenes):
+        ok, rgb = cv2.imencode(".webp", cv2.cvtColor(s.rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_WEBP_QUALITY, 101])
+        codes = np.round(np.asarray(s.depth, np.float64) / depth_step)
+        if not ok or codes.min() < 0 or codes.max() > _MAX_DEPTH_CODE:
+            raise DataError(
+                f"pack_scenes: scene {s.scene_id} depth spans {s.depth.min()}..{s.depth.max()}, which does "
+                f"not fit 16 bits at depth_step={depth_step}; expected 0..{_MAX_DEPTH_CODE * depth_step:g}"
+            )
+        ok, depth = cv2.imencode(".png", codes.astype(np.uint16), [cv2.IMWRITE_PNG_COMPRESSION, 9])
+        arrays[f"rgb{i}"], arrays[f"depth{i}"] = rgb, depth
+        arrays[f"pos{i}"], arrays[f"neg{i}"] = s.positive_rects, s.negative_rects
+        index.append({"scene_id": s.scene_id, "object_id": s.object_id, "path": str(s.path) if s.path else None})
+    meta = json.dumps({"depth_step": depth_step, "scenes": index})
+    np.savez(path, meta=np.frombuffer(meta.encode(), np.uint8), **arrays)
+
+
+def load_pack(path: str | Path) -> list[Scene]:
+    """Reads scenes written by :func:`pack_scenes`."""
+    path = Path(path)
+    try:
+        with np.load(path) as f:
+            meta = json.loads(f["meta"].tobytes().decode())
+            scenes = []
+            for i, entry in enumerate(meta["scenes"]):
+                bgr = cv2.imdecode(f[f"rgb{i}"], cv2.IMREAD_COLOR)
+                codes = cv2.imdecode(f[f"depth{i}"], cv2.IMREAD_UNCHANGED)
+                scenes.append(Scene(
+                    scene_id=entry["scene_id"], object_id=entry["object_id"],
+                    rgb=cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB),
+                    depth=(codes.astype(np.float64) * meta["depth_step"]).astype(np.float32),
+                    positive_rects=f[f"pos{i}"].astype(np.float32), negative_rects=f[f"neg{i}"].astype(np.float32),
+                    path=Path(entry["path"]) if entry["path"] else None,
+                ))
+    except FileNotFoundError:
+        raise DataError(f"scene pack {path} does not exist") from None
+    except (KeyError, ValueError, OSError, cv2.error, AttributeError) as e:
+        raise DataError(f"scene pack {path} is corrupt or not a scene pack: {e}") from e
+    return scenes

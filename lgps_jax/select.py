@@ -1,0 +1,160 @@
+"""LGPS end to end: fit the preference model from labeled scenes, select a grasp on a new scene.
+
+``select(scene, model)`` runs the candidate generator (OpenCV, on the host) and then one
+jit-compiled function of arrays: patches -> latent codes -> GP scores -> argmax -> opening from the
+GP regressor -> grasp height from the depth image.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import nnx
+
+from lgps_jax import gp
+from lgps_jax.candidates import CandidateConfig, generate
+from lgps_jax.data.scene import Scene
+from lgps_jax.geometry import DEFAULT_HEIGHT, closing_axis
+from lgps_jax.patches import PatchConfig, extract_patches, make_image7
+from lgps_jax.vae import VAEConfig, encode
+
+# The height crop spans the opening with this many samples (enough for openings up to ~2x this in
+# pixels at sub-pixel spacing) and +-2 px across it: "opening x 5 px".
+_HEIGHT_SAMPLES = 96
+_HEIGHT_ACROSS = jnp.arange(-2.0, 3.0)
+_PAD_TO = 256
+
+
+class Encoder(eqx.Module):
+    """A trained VAE's encoder side: parameters and the configs that go with them."""
+
+    params: nnx.State
+    vae_config: VAEConfig = eqx.field(static=True)
+    patch_config: PatchConfig = eqx.field(static=True)
+
+    def __call__(self, image7: jax.Array, poses: jax.Array) -> jax.Array:
+        """Latent codes (N, D) of the patches at poses (N, 3) or grasps (N, 5) of image7 (H, W, 7)."""
+        return encode(self.params, extract_patches(image7, poses, self.patch_config), self.vae_config)
+
+
+class LGPSModel(eqx.Module):
+    """Everything ``select`` needs: the encoder, the fitted classifier and opening regressor."""
+
+    encoder: Encoder
+    classifier: gp.PreferenceGP
+    opening: gp.OpeningGP
+
+
+@dataclasses.dataclass(frozen=True)
+class Selection:
+    """The chosen grasp and what led to it.
+
+    Attributes:
+      grasp: ``(5,)`` [x, y, theta, width, height] with height = 38 px.
+      z: depth of the closest point under the grasp (same units as the scene's depth).
+      index: the chosen candidate's row in ``candidates``.
+      candidates: ``(N, 3)`` [x, y, theta] from the generator.
+      scores: ``(N,)`` probability that the expert would choose each candidate.
+    """
+
+    grasp: np.ndarray
+    z: float
+    index: int
+    candidates: np.ndarray
+    scores: np.ndarray
+
+
+def choose(scores: jax.Array, valid: jax.Array, key: jax.Array) -> jax.Array:
+    """Index of the best valid score, ties broken uniformly at random (so 0 labels = random choice)."""
+    s = jnp.where(valid, scores, -jnp.inf)
+    ties = valid & (s >= jnp.max(s))
+    return jax.random.categorical(key, jnp.where(ties, 0.0, -jnp.inf))
+
+
+def grasp_height(depth: jax.Array, grasp: jax.Array) -> jax.Array:
+    """Closest depth (minimum) in an oriented crop of ``grasp``'s opening x 5 px of ``depth (H, W)``."""
+    along = closing_axis(grasp[2])
+    across = jnp.stack([-along[1], along[0]])
+    u = jnp.linspace(-0.5, 0.5, _HEIGHT_SAMPLES) * grasp[3]
+    pts = grasp[None, None, :2] + u[:, None, None] * along + _HEIGHT_ACROSS[None, :, None] * across
+    values = jax.scipy.ndimage.map_coordinates(depth, [pts[..., 1], pts[..., 0]], order=1, mode="nearest")
+    return jnp.min(values)
+
+
+@jax.jit
+def select_arrays(model: LGPSModel, image7: jax.Array, depth: jax.Array, candidates: jax.Array,
+                  valid: jax.Array, key: jax.Array):
+    """The compiled part of ``select``: returns ``(grasp (5,), z, index, scores (N,))``.
+
+    ``candidates (N, 3)`` may be padded; ``valid (N,)`` marks the real ones.
+    """
+    codes = model.encoder(image7, candidates)
+    scores, _, _ = gp.predict(model.classifier, codes)
+    index = choose(scores, valid, key)
+    width = gp.predict_opening(model.opening, codes[index][None])[0]
+    grasp = jnp.concatenate([candidates[index], jnp.stack([width, jnp.asarray(DEFAULT_HEIGHT, width.dtype)])])
+    return grasp, grasp_height(depth, grasp), index, scores
+
+
+def fit_model(
+    encoder: Encoder,
+    scenes: list[Scene],
+    grasps: list[np.ndarray],
+    is_positive: list[np.ndarray],
+    gp_config: gp.GPConfig = gp.GPConfig(),
+    seed: int = 0,
+) -> LGPSModel:
+    """Fits LGPS to labels given per scene: ``grasps[i] (K_i, 5)``, ``is_positive[i] (K_i,)`` bool.
+
+    Labels become training points the way candidates do: rectangle -> grasp -> patch -> code.
+    With no label at all the model is the prior: ``select`` then picks a random candidate.
+    """
+    if not (len(scenes) == len(grasps) == len(is_positive)):
+        raise ValueError(
+            f"fit_model: {len(scenes)} scenes, {len(grasps)} grasp arrays and {len(is_positive)} label "
+            "arrays; expected one of each per scene"
+        )
+    codes, labels, openings = [], [], []
+    for scene, g, y in zip(scenes, grasps, is_positive):
+        g, y = np.asarray(g, np.float32).reshape(-1, 5), np.asarray(y, bool).reshape(-1)
+        if len(g) != len(y):
+            raise ValueError(f"fit_model: scene {scene.scene_id} has {len(g)} grasps but {len(y)} labels")
+        if len(g) == 0:
+            continue
+        image7 = make_image7(scene.rgb, scene.depth, encoder.patch_config)
+        codes.append(np.asarray(encoder(image7, jnp.asarray(g))))
+        labels.append(y.astype(np.float32))
+        openings.append(g[:, 3])
+    d = encoder.vae_config.latent_dim
+    codes = np.concatenate(codes) if codes else np.zeros((1, d), np.float32)
+    mask = np.ones(len(codes), bool) if labels else np.zeros(1, bool)
+    labels = np.concatenate(labels) if labels else np.zeros(1, np.float32)
+    openings = np.concatenate(openings) if openings else np.zeros(1, np.float32)
+    classifier = gp.fit(codes, labels, mask, jax.random.key(seed), gp_config)
+    opening = gp.fit_opening(codes, openings, mask & (labels > 0.5), classifier.q.model.prior.kernel, gp_config)
+    return LGPSModel(encoder=encoder, classifier=classifier, opening=opening)
+
+
+def select(scene: Scene, model: LGPSModel, candidate_config: CandidateConfig | None = None,
+           seed: int = 0) -> Selection:
+    """Chooses the grasp the expert would choose on ``scene``.
+
+    Raises ``lgps_jax.candidates.NoObjectError`` when the generator finds no object (or no candidate).
+    """
+    from lgps_jax.candidates import NoObjectError
+
+    candidates = generate(scene.rgb, scene.depth, candidate_config, seed=seed)
+    if len(candidates) == 0:
+        raise NoObjectError(f"scene {scene.scene_id}: the generator proposed no candidate")
+    image7 = make_image7(scene.rgb, scene.depth, model.encoder.patch_config)
+    # Padding to a multiple of _PAD_TO keeps one compiled program for scenes of similar size.
+    n = len(candidates)
+    padded = np.zeros((-(-n // _PAD_TO) * _PAD_TO, 3), np.float32)
+    padded[:n] = candidates
+    grasp, z, index, scores = select_arrays(model, image7, jnp.asarray(scene.depth, jnp.float32),
+                                            jnp.asarray(padded), jnp.arange(len(padded)) < n, jax.random.key(seed))
+    return Selection(grasp=np.asarray(grasp), z=float(z), index=int(index), candidates=candidates,
+                     scores=np.asarray(scores)[:n])

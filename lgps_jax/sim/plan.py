@@ -1,0 +1,115 @@
+"""A top-down grasp as an open-loop control sequence ``(T, nu)`` for the Panda's position actuators.
+
+Phases: move from home to 10 cm above the grasp, descend, close, lift 15 cm, hold. Arm targets are
+IK solutions at the phase ends, interpolated linearly in joint space; the gripper actuator is held
+at half the opening, then commanded shut (it is force-limited, so it squeezes what it holds).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from lgps_jax.sim.grasps import WorldGrasp
+from lgps_jax.sim.ik import Chain, IKConfig, arm_chain, grasp_rotation, solve_ik
+from lgps_jax.sim.scene import FINGER_OPEN, HOME_ARM, SimScene
+
+
+@dataclasses.dataclass(frozen=True)
+class PlanConfig:
+    """Grasp plan.
+
+    Attributes:
+      pregrasp_height: start of the descent above the grasp (m).
+      lift_height: how far the hand rises after closing (m).
+      grasp_depth: how far below the seen surface the gripper site (the fingertip centre) goes (m).
+      min_height: lowest gripper site height above the table (m); the pads reach 12 mm below it.
+      approach_time, descend_time, close_time, lift_time, hold_time: phase durations (s).
+      ik: the IK solver.
+    """
+
+    pregrasp_height: float = 0.10
+    lift_height: float = 0.15
+    grasp_depth: float = 0.015
+    min_height: float = 0.014
+    approach_time: float = 1.0
+    descend_time: float = 0.8
+    close_time: float = 0.5
+    lift_time: float = 1.0
+    hold_time: float = 0.5
+    ik: IKConfig = IKConfig()
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Planner:
+    """What planning needs from a scene, closed over by jit.
+
+    Attributes:
+      chain: the arm's kinematic chain.
+      home: ``(7,)`` arm angles at the start of every plan.
+      timestep: physics step (s).
+      config: the plan.
+    """
+
+    chain: Chain
+    home: np.ndarray
+    timestep: float
+    config: PlanConfig
+
+    @property
+    def knots(self) -> np.ndarray:
+        """Phase end times ``(6,)`` (s): start, pre-grasp, grasp, closed, lifted, end."""
+        c = self.config
+        return np.cumsum([0.0, c.approach_time, c.descend_time, c.close_time, c.lift_time, c.hold_time])
+
+    @property
+    def n_steps(self) -> int:
+        return int(round(self.knots[-1] / self.timestep))
+
+    @property
+    def lift_step(self) -> int:
+        """First step of the lift: the grip is closed by then."""
+        return int(round(self.knots[3] / self.timestep))
+
+
+def make_planner(scene: SimScene, config: PlanConfig = PlanConfig()) -> Planner:
+    return Planner(arm_chain(scene), np.asarray(HOME_ARM), float(scene.model.opt.timestep), config)
+
+
+def grasp_targets(planner: Planner, grasp: WorldGrasp):
+    """Arm angles ``(3, 7)`` at the pre-grasp, grasp and lifted poses of one :class:`WorldGrasp`."""
+    c = planner.config
+    pos = jnp.asarray(grasp.position)
+    site = pos.at[2].set(jnp.maximum(pos[2] - c.grasp_depth, c.min_height))
+    rot = grasp_rotation(grasp.yaw)
+    up = jnp.array([0.0, 0.0, 1.0], dtype=site.dtype)
+    targets = site + jnp.array([c.pregrasp_height, 0.0, c.lift_height], dtype=site.dtype)[:, None] * up
+    # All three from home at once (one IK trace, a third of the compile time); the targets lie on
+    # one vertical line, so the solutions stay on one branch.
+    home = jnp.asarray(planner.home, dtype=site.dtype)
+    return jax.vmap(lambda p: solve_ik(planner.chain, home, p, rot, c.ik))(targets)
+
+
+def plan_grasp(planner: Planner, grasp: WorldGrasp):
+    """Controls ``(T, nu)`` (7 arm targets + gripper) executing one grasp; vmap over grasps."""
+    q_pre, q_grasp, q_lift = grasp_targets(planner, grasp)
+    home = jnp.asarray(planner.home, dtype=q_pre.dtype)
+    arm_knots = jnp.stack([home, q_pre, q_grasp, q_grasp, q_lift, q_lift])  # (6, 7) at planner.knots
+    opening = jnp.clip(grasp.opening / 2, 0.0, FINGER_OPEN).astype(q_pre.dtype)
+    closed = jnp.zeros_like(opening)
+    finger = jnp.stack([opening, opening, closed, closed, closed])  # one value per phase
+    times = jnp.asarray(planner.knots, dtype=q_pre.dtype)
+    # Control k acts during step k, which ends at (k + 1) dt.
+    t = (jnp.arange(planner.n_steps, dtype=q_pre.dtype) + 1) * planner.timestep
+    arm = jax.vmap(lambda v: jnp.interp(t, times, v), in_axes=1, out_axes=1)(arm_knots)
+    # The gripper switches (shuts at once) rather than ramping: its actuator limits the force anyway.
+    phase = jnp.clip(jnp.searchsorted(times, t, side="left") - 1, 0, len(finger) - 1)
+    return jnp.concatenate([arm, finger[phase, None]], axis=1)
+
+
+def batch_planner(planner: Planner):
+    """``grasps -> controls (B, T, nu)``: :func:`plan_grasp` jitted (planner closed over) and vmapped."""
+    return jax.jit(jax.vmap(lambda g: plan_grasp(planner, g)))

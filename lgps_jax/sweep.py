@@ -1,0 +1,218 @@
+"""Label-budget sweeps as one compiled call: every (budget, replicate) fit vmapped together.
+
+A sweep works on precomputed latent codes (``SweepProblem``): the codes of every label of the
+dataset, the codes of every scene's candidates, and per replicate its test scenes and its nested
+label draws from the other scenes, padded to the largest budget with a mask. A method is a pure
+function ``(codes, labels, openings, mask, test_codes, key) -> (scores, openings)``; ``run_sweep``
+vmaps it over budgets x replicates inside one ``jax.jit``, chooses the best candidate of every test
+scene and scores the choice with the rectangle metric, all on the device. ``run_loop`` runs the
+same per-(budget, replicate) function one call at a time, the baseline of the speed comparison.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from lgps_jax import gp
+from lgps_jax.data.split import draw_label_sets, label_pool, object_split
+from lgps_jax.geometry import DEFAULT_HEIGHT
+from lgps_jax.logreg import LogRegConfig, fit_logreg, predict_logreg
+from lgps_jax.metrics import rectangle_match
+from lgps_jax.select import choose
+
+# scores, openings = method(codes (N, D), labels (N,), openings (N,), mask (N,), test_codes (M, D), key)
+Method = Callable[..., tuple[jax.Array, jax.Array]]
+
+ALL = -1  # the budget "every label of the replicate's pool"
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepProblem:
+    """The arrays of a sweep over B budgets x R replicates with T test scenes each.
+
+    Attributes:
+      budgets: ``(B,)`` label counts (``ALL`` = the replicate's whole pool).
+      label_codes, label_y, label_openings, label_scene: ``(L, D)``, ``(L,)`` x 3: every label.
+      label_index, label_mask: ``(B, R, N)`` draws (indices into the labels) and their padding mask.
+      budget_size: ``(B, R)`` number of labels actually drawn.
+      test_scenes: ``(R, T)`` scene indices.
+      cand_codes, cand_poses, cand_mask: ``(S, C, D)``, ``(S, C, 3)``, ``(S, C)`` candidates of every
+        scene, padded to the largest count.
+      positives, positives_mask: ``(S, K, 5)``, ``(S, K)`` every scene's positive labels, padded.
+    """
+
+    budgets: np.ndarray
+    label_codes: np.ndarray
+    label_y: np.ndarray
+    label_openings: np.ndarray
+    label_scene: np.ndarray
+    label_index: np.ndarray
+    label_mask: np.ndarray
+    budget_size: np.ndarray
+    test_scenes: np.ndarray
+    cand_codes: np.ndarray
+    cand_poses: np.ndarray
+    cand_mask: np.ndarray
+    positives: np.ndarray
+    positives_mask: np.ndarray
+
+
+def _pad(arrays: list[np.ndarray], width: int, dtype) -> tuple[np.ndarray, np.ndarray]:
+    rows = max(1, max(len(a) for a in arrays))
+    out = np.zeros((len(arrays), rows, width), dtype)
+    mask = np.zeros((len(arrays), rows), bool)
+    for i, a in enumerate(arrays):
+        out[i, : len(a)] = np.asarray(a).reshape(len(a), width)
+        mask[i, : len(a)] = True
+    return out, mask
+
+
+def build_problem(scenes, candidates, cand_codes, label_codes, budgets, n_replicates: int, seed: int = 0) -> SweepProblem:
+    """Assembles a sweep.
+
+    Args:
+      scenes: the dataset (``Scene`` list, object ids set).
+      candidates: per scene ``(C_i, 3)`` candidate poses; ``cand_codes``: per scene ``(C_i, D)``.
+      label_codes: ``(L, D)`` codes of ``label_pool(scenes, all scenes)``'s labels, in its order.
+      budgets: label counts; ``ALL`` for each replicate's whole pool.
+      n_replicates: replicate r uses split seed ``seed + r`` and its own label draw.
+    """
+    pool_all = label_pool(scenes, np.arange(len(scenes)))
+    if len(label_codes) != len(pool_all.grasps):
+        raise ValueError(f"build_problem: {len(label_codes)} label codes for {len(pool_all.grasps)} labels")
+    budgets = np.asarray(budgets, int)
+    draws, masks, tests, sizes = [], [], [], []
+    for r in range(n_replicates):
+        split = object_split(scenes, seed + r)
+        in_pool = np.nonzero(np.isin(pool_all.scene_index, split.pool_indices))[0]
+        sizes_r = [len(in_pool) if b == ALL else int(b) for b in budgets]
+        positive_sizes = [b for b in sizes_r if b > 0]
+        sets = draw_label_sets(len(in_pool), positive_sizes, 1, seed + 1000 + r)
+        idx = np.zeros((len(budgets), len(in_pool)), int)
+        mask = np.zeros((len(budgets), len(in_pool)), bool)
+        j = 0
+        for b, n in enumerate(sizes_r):
+            if n > 0:
+                idx[b, : sets.indices.shape[-1]] = in_pool[sets.indices[j, 0]]
+                mask[b, : sets.indices.shape[-1]] = sets.mask[j, 0]
+                j += 1
+        draws.append(idx), masks.append(mask), tests.append(split.test_indices), sizes.append(sizes_r)
+    n_max = max(d.shape[1] for d in draws)
+    label_index = np.zeros((len(budgets), n_replicates, n_max), int)
+    label_mask = np.zeros((len(budgets), n_replicates, n_max), bool)
+    for r, (d, m) in enumerate(zip(draws, masks)):
+        label_index[:, r, : d.shape[1]], label_mask[:, r, : m.shape[1]] = d, m
+    codes, cmask = _pad(cand_codes, label_codes.shape[1], np.float32)
+    poses, _ = _pad(candidates, 3, np.float32)
+    positives, pmask = _pad([s.positives for s in scenes], 5, np.float32)
+    return SweepProblem(
+        budgets=budgets, label_codes=np.asarray(label_codes, np.float32),
+        label_y=pool_all.is_positive.astype(np.float32), label_openings=pool_all.grasps[:, 3].astype(np.float32),
+        label_scene=pool_all.scene_index, label_index=label_index, label_mask=label_mask,
+        budget_size=np.asarray(sizes).T, test_scenes=np.stack(tests), cand_codes=codes, cand_poses=poses,
+        cand_mask=cmask, positives=positives, positives_mask=pmask,
+    )
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepResult:
+    """Per (budget, replicate, test scene): ``correct`` bool, chosen ``grasps`` (5,), their ``scores``."""
+
+    correct: np.ndarray
+    grasps: np.ndarray
+    scores: np.ndarray
+
+
+def lgps_method(config: gp.GPConfig = gp.GPConfig()) -> Method:
+    """LGPS: the SVGP classifier scores, the GP regressor on positives gives openings."""
+
+    def method(codes, labels, openings, mask, test_codes, key):
+        classifier = gp.fit(codes, labels, mask, key, config)
+        opening = gp.fit_opening(codes, openings, mask & (labels > 0.5), classifier.q.model.prior.kernel, config)
+        return gp.predict(classifier, test_codes)[0], gp.predict_opening(opening, test_codes)
+
+    return method
+
+
+def logreg_method(config: LogRegConfig = LogRegConfig(), gp_config: gp.GPConfig = gp.GPConfig()) -> Method:
+    """Ours-LR: logistic regression scores; openings from the same GP regressor as LGPS."""
+
+    def method(codes, labels, openings, mask, test_codes, key):
+        params = fit_logreg(codes, labels, mask, config)
+        kernel = gp.heuristic_kernel(codes, mask, gp_config)
+        opening = gp.fit_opening(codes, openings, mask & (labels > 0.5), kernel, gp_config)
+        return predict_logreg(params, test_codes), gp.predict_opening(opening, test_codes)
+
+    return method
+
+
+def random_method(gp_config: gp.GPConfig = gp.GPConfig()) -> Method:
+    """Random choice among candidates, with the positives' mean opening (the default without any)."""
+
+    def method(codes, labels, openings, mask, test_codes, key):
+        kernel = gp.heuristic_kernel(codes, mask, gp_config)
+        opening = gp.fit_opening(codes, openings, mask & (labels > 0.5), kernel, gp_config)
+        return jnp.zeros(test_codes.shape[0]), jnp.full(test_codes.shape[0], opening.mean)
+
+    return method
+
+
+def _one(method: Method, problem_arrays: dict, index, mask, tests, key):
+    """One (budget, replicate): fit on the drawn labels, choose and score on the test scenes."""
+    p = problem_arrays
+    fit_key, choice_key = jax.random.split(key)
+    t, c, d = tests.shape[0], p["cand_codes"].shape[1], p["cand_codes"].shape[2]
+    test_codes = p["cand_codes"][tests].reshape(t * c, d)
+    scores, openings = method(p["label_codes"][index], p["label_y"][index], p["label_openings"][index], mask,
+                              test_codes, fit_key)
+    scores, openings = scores.reshape(t, c), openings.reshape(t, c)
+    choice = jax.vmap(choose)(scores, p["cand_mask"][tests], jax.random.split(choice_key, t))
+    rows = jnp.arange(t)
+    poses = p["cand_poses"][tests][rows, choice]
+    grasps = jnp.concatenate([poses, openings[rows, choice][:, None], jnp.full((t, 1), DEFAULT_HEIGHT)], axis=1)
+    correct = jax.vmap(rectangle_match)(grasps, p["positives"][tests], p["positives_mask"][tests])
+    return correct, grasps, scores[rows, choice]
+
+
+def _arrays(problem: SweepProblem) -> dict:
+    keys = ("label_codes", "label_y", "label_openings", "cand_codes", "cand_poses", "cand_mask", "positives",
+            "positives_mask")
+    return {k: jnp.asarray(getattr(problem, k)) for k in keys}
+
+
+def _keys(problem: SweepProblem, seed: int) -> jax.Array:
+    b, r = problem.label_index.shape[:2]
+    return jax.random.split(jax.random.key(seed), b * r).reshape(b, r)
+
+
+@partial(jax.jit, static_argnames="method")
+def _sweep(method, arrays, index, mask, tests, keys):
+    per_replicate = jax.vmap(partial(_one, method, arrays), in_axes=(0, 0, 0, 0))
+    return jax.vmap(per_replicate, in_axes=(0, 0, None, 0))(index, mask, tests, keys)
+
+
+def run_sweep(method: Method, problem: SweepProblem, seed: int = 0) -> SweepResult:
+    """Every (budget, replicate) of ``problem`` in one compiled, vmapped call."""
+    out = _sweep(method, _arrays(problem), jnp.asarray(problem.label_index), jnp.asarray(problem.label_mask),
+                 jnp.asarray(problem.test_scenes), _keys(problem, seed))
+    return SweepResult(*(np.asarray(x) for x in out))
+
+
+@partial(jax.jit, static_argnames="method")
+def _single(method, arrays, index, mask, tests, key):
+    return _one(method, arrays, index, mask, tests, key)
+
+
+def run_loop(method: Method, problem: SweepProblem, seed: int = 0) -> SweepResult:
+    """The same fits as :func:`run_sweep`, one compiled call per (budget, replicate) from Python."""
+    arrays, keys = _arrays(problem), _keys(problem, seed)
+    b, r = problem.label_index.shape[:2]
+    outs = [[_single(method, arrays, jnp.asarray(problem.label_index[i, j]), jnp.asarray(problem.label_mask[i, j]),
+                     jnp.asarray(problem.test_scenes[j]), keys[i, j]) for j in range(r)] for i in range(b)]
+    return SweepResult(*(np.stack([np.stack([np.asarray(o[k]) for o in row]) for row in outs]) for k in range(3)))
