@@ -65,19 +65,21 @@ def main(argv=None):
     ap.add_argument("--results", default=str(REPO / "experiments" / "results"))
     ap.add_argument("--checkpoint", default=str(REPO / "experiments" / "cache" / "vae_train_state.msgpack"))
     ap.add_argument("--epochs", type=int, default=TrainConfig.max_epochs)
+    ap.add_argument("--max-minutes", type=float, default=float("inf"), help="no new epoch after this")
     ap.add_argument("--beta", type=float, default=VAEConfig.beta)
     ap.add_argument("--fresh", action="store_true", help="ignore an existing training checkpoint")
     ap.add_argument("--tiny", action="store_true", help="small model, 3 scenes, 1 epoch (smoke test)")
     args = ap.parse_args(argv)
 
     scenes = load_scenes(args.root, args.pack)
-    vae_config, train_config = VAEConfig(beta=args.beta), TrainConfig(max_epochs=args.epochs)
+    vae_config, train_config = VAEConfig(beta=args.beta), TrainConfig(max_epochs=args.epochs, max_seconds=60 * args.max_minutes)
     patch_config = PatchConfig()
     if args.tiny:
         scenes = scenes[:3]
+        args.checkpoint = str(Path(args.checkpoint).with_name("vae_train_state_tiny.msgpack"))
         vae_config = VAEConfig(patch_size=32, widths=(8, 16), hidden=32, beta=args.beta)
         patch_config = PatchConfig(size=32, scale=4.0)
-        train_config = TrainConfig(max_epochs=1, batch_size=16, steps_per_call=4)
+        train_config = TrainConfig(max_epochs=1, batch_size=16, min_train_patches=400)
     t0 = time.perf_counter()
     candidates = scene_candidates(scenes, args.candidates)
     t_candidates = time.perf_counter() - t0

@@ -1,15 +1,15 @@
 """Training the beta-VAE on unlabeled grasp patches, cut on the fly from scene images.
 
 The training set is a table of candidate poses ``(P, 4)`` = [scene index, x, y, theta] over a stack
-of 7-channel scene images ``(S, H, W, 7)``. Each candidate contributes ``augment_copies`` patches:
-itself and copies shifted and turned by small random amounts (drawn once, seeded), so the set has a
-fixed, countable size. Patches are cut inside the jit-compiled step from images that stay on the
+of 7-channel scene images ``(S, H, W, 7)``. Each training candidate contributes itself and as many
+copies shifted and turned by small random amounts (drawn once, seeded) as it takes to reach
+``min_train_patches``, so the set has a fixed, countable size. Patches are cut inside the jit-compiled step from images that stay on the
 device: 40,000 cached float32 patches would take 18 GB, and cutting a batch of 64 costs far less
 than the step itself. Train/validation is a split of candidates (not of patches), so augmented
 copies of one candidate never straddle it.
 
-The loop is plain Python around a compiled multi-step function (``lax.scan`` over a chunk of
-batches), with a tqdm progress bar, validation loss per epoch, early stopping, and an atomic
+The loop is plain Python around a compiled step (a ``lax.scan`` over steps measured ~40x slower for
+these convolutions on XLA:CPU, and gains nothing measurable on GPU), with a tqdm progress bar, validation loss per epoch, early stopping, and an atomic
 checkpoint after every epoch from which ``train_vae(..., resume=True)`` continues.
 """
 
@@ -44,11 +44,11 @@ class TrainConfig:
     learning_rate: float = 1e-3
     max_epochs: int = 40
     patience: int = 5
+    max_seconds: float = float("inf")
     val_fraction: float = 0.3
-    augment_copies: int = 2
+    min_train_patches: int = 40_000
     shift_std_px: float = 3.0
     rotation_std: float = 0.15
-    steps_per_call: int = 25
     seed: int = 0
 
 
@@ -66,7 +66,7 @@ def build_tables(candidates: np.ndarray, config: TrainConfig) -> tuple[PatchTabl
     """Candidate poses ``(C, 4)`` [scene, x, y, theta] -> augmented (train, validation) tables.
 
     The validation table holds only unperturbed candidates (its loss is comparable across epochs);
-    the train table holds ``augment_copies`` patches per training candidate.
+    the train table holds every training candidate plus jittered copies up to ``min_train_patches``.
     """
     candidates = np.asarray(candidates, np.float32)
     if candidates.ndim != 2 or candidates.shape[1] != 4 or len(candidates) < 2:
@@ -78,7 +78,7 @@ def build_tables(candidates: np.ndarray, config: TrainConfig) -> tuple[PatchTabl
     n_val = max(1, int(round(config.val_fraction * len(candidates))))
     val, train = candidates[order[:n_val]], candidates[order[n_val:]]
     copies = [train]
-    for _ in range(config.augment_copies - 1):
+    for _ in range(-(-config.min_train_patches // len(train)) - 1):
         jitter = np.zeros_like(train)
         jitter[:, 1:3] = rng.normal(0.0, config.shift_std_px, (len(train), 2))
         jitter[:, 3] = rng.normal(0.0, config.rotation_std, len(train))
@@ -86,53 +86,59 @@ def build_tables(candidates: np.ndarray, config: TrainConfig) -> tuple[PatchTabl
     return PatchTable(np.concatenate(copies)), PatchTable(val)
 
 
-def _cut(images: jax.Array, poses: jax.Array, patch_config: PatchConfig) -> jax.Array:
-    """Patches ``(B, P, P, 7)`` for poses ``(B, 4)`` over images ``(S, H, W, 7)``."""
-    scene = poses[:, 0].astype(jnp.int32)
+def stack_images(images: jax.Array, patch_config: PatchConfig) -> jax.Array:
+    """Scene images ``(S, H, W, C)`` -> one tall image ``(S * (H + G), W, C)`` to cut patches from.
 
-    def one(s, pose):
-        return extract_patches(images[s], pose[None], patch_config)[0]
-
-    return jax.vmap(one)(scene, poses[:, 1:])
-
-
-@partial(jax.jit, static_argnames=("graphdef", "optimizer", "vae_config", "patch_config"))
-def _train_chunk(params, opt_state, images, batches, key, *, graphdef, optimizer, vae_config, patch_config):
-    """Runs one optimiser step per batch of ``batches (K, B, 4)``; returns params, state, losses (K,)."""
-
-    def step(carry, inputs):
-        params, opt_state = carry
-        poses, step_key = inputs
-        patches = _cut(images, poses, patch_config)
-
-        def objective(p):
-            return loss_terms(graphdef, p, patches, step_key, vae_config.beta)["loss"]
-
-        loss, grads = jax.value_and_grad(objective)(params)
-        updates, opt_state = optimizer.update(grads, opt_state, params)
-        return (optax.apply_updates(params, updates), opt_state), loss
-
-    keys = jax.random.split(key, batches.shape[0])
-    (params, opt_state), losses = jax.lax.scan(step, (params, opt_state), (batches, keys))
-    return params, opt_state, losses
+    Each scene is followed by a gap of ``G`` rows of the fill value, wider than a patch's reach,
+    so a patch cut from the tall image at ``y + s * (H + G)`` equals the one cut from scene ``s``
+    alone. One gather over one image is what makes batches from many scenes cheap: indexing
+    ``images[s]`` per sample would copy a whole scene for every patch.
+    """
+    s, h, w, c = images.shape
+    gap = int(np.ceil(patch_config.size * patch_config.scale * 0.75)) + 2
+    filled = jnp.full((s, h + gap, w, c), patch_config.fill, images.dtype).at[:, :h].set(images)
+    return filled.reshape(s * (h + gap), w, c)
 
 
-@partial(jax.jit, static_argnames=("graphdef", "vae_config", "patch_config"))
-def _eval_batch(params, images, poses, key, *, graphdef, vae_config, patch_config):
-    patches = _cut(images, poses, patch_config)
+def _cut(tall: jax.Array, scene_rows: int, poses: jax.Array, patch_config: PatchConfig) -> jax.Array:
+    """Patches ``(B, P, P, C)`` for poses ``(B, 4)`` [scene, x, y, theta] over a ``stack_images`` image."""
+    shifted = poses[:, 1:].at[:, 1].add(poses[:, 0] * scene_rows)
+    return extract_patches(tall, shifted, patch_config)
+
+
+@partial(jax.jit, static_argnames=("scene_rows", "graphdef", "optimizer", "vae_config", "patch_config"),
+         donate_argnames=("params", "opt_state"))
+def _train_step(params, opt_state, tall, poses, key, *, scene_rows, graphdef, optimizer, vae_config, patch_config):
+    """One optimiser step on the batch at ``poses (B, 4)``; returns params, optimiser state, loss."""
+    patches = _cut(tall, scene_rows, poses, patch_config)
+
+    def objective(p):
+        return loss_terms(graphdef, p, patches, key, vae_config.beta)["loss"]
+
+    loss, grads = jax.value_and_grad(objective)(params)
+    updates, opt_state = optimizer.update(grads, opt_state, params)
+    return optax.apply_updates(params, updates), opt_state, loss
+
+
+@partial(jax.jit, static_argnames=("scene_rows", "graphdef", "vae_config", "patch_config"))
+def _eval_batch(params, tall, poses, key, *, scene_rows, graphdef, vae_config, patch_config):
+    patches = _cut(tall, scene_rows, poses, patch_config)
     return loss_terms(graphdef, params, patches, key, vae_config.beta)
 
 
-def evaluate(params, images, table: PatchTable, vae_config: VAEConfig, patch_config: PatchConfig,
+def evaluate(params, tall, scene_rows: int, table: PatchTable, vae_config: VAEConfig, patch_config: PatchConfig,
              batch_size: int = 256, seed: int = 0) -> dict[str, float]:
-    """Mean loss terms over a whole table (a fixed key, so epochs are comparable)."""
+    """Mean loss terms over a whole table (a fixed key, so epochs are comparable).
+
+    ``tall``, ``scene_rows``: the images as ``stack_images`` lays them out, and rows per scene.
+    """
     graphdef = vae_graphdef(vae_config)
     totals, count = {}, 0
     key = jax.random.key(seed)
     for start in range(0, len(table), batch_size):
         poses = jnp.asarray(table.poses[start : start + batch_size])
-        terms = _eval_batch(params, images, poses, key, graphdef=graphdef, vae_config=vae_config,
-                            patch_config=patch_config)
+        terms = _eval_batch(params, tall, poses, key, scene_rows=scene_rows, graphdef=graphdef,
+                            vae_config=vae_config, patch_config=patch_config)
         n = poses.shape[0]
         for k, v in terms.items():
             totals[k] = totals.get(k, 0.0) + float(v) * n
@@ -187,29 +193,33 @@ def train_vae(
         history, start_epoch = meta["history"], meta["epoch"] + 1
         best_val, bad_epochs = meta["best_val"], meta["bad_epochs"]
 
-    images = jnp.asarray(images)
+    tall = stack_images(jnp.asarray(images), patch_config)
+    scene_rows = tall.shape[0] // images.shape[0]
     n_steps = len(train_table) // train_config.batch_size
-    chunk = max(1, min(train_config.steps_per_call, n_steps))
-    n_chunks = n_steps // chunk
     key = jax.random.key(train_config.seed + 1)
+    started = time.perf_counter()
     for epoch in range(start_epoch, train_config.max_epochs):
-        if bad_epochs >= train_config.patience:
+        if bad_epochs >= train_config.patience or time.perf_counter() - started > train_config.max_seconds:
             break
         t0 = time.perf_counter()
         rng = np.random.default_rng((train_config.seed, epoch))
-        order = rng.permutation(len(train_table))[: n_chunks * chunk * train_config.batch_size]
-        batches = train_table.poses[order].reshape(n_chunks, chunk, train_config.batch_size, 4)
+        order = rng.permutation(len(train_table))[: n_steps * train_config.batch_size]
+        batches = jnp.asarray(train_table.poses[order].reshape(n_steps, train_config.batch_size, 4))
         params, opt_state = state["params"], state["opt_state"]
+        if params is state["best_params"]:  # the step donates its inputs: keep the best ones apart
+            params = jax.tree.map(jnp.copy, params)
         losses = []
-        bar = tqdm(range(n_chunks), desc=f"epoch {epoch}", disable=not progress, leave=False)
-        for c in bar:
-            key, sub = jax.random.split(jax.random.fold_in(key, epoch))
-            params, opt_state, chunk_losses = _train_chunk(
-                params, opt_state, images, jnp.asarray(batches[c]), sub, graphdef=graphdef,
-                optimizer=optimizer, vae_config=vae_config, patch_config=patch_config)
-            losses.append(np.asarray(chunk_losses))
-            bar.set_postfix(loss=f"{float(losses[-1].mean()):.1f}")
-        val = evaluate(params, images, val_table, vae_config, patch_config)
+        bar = tqdm(range(n_steps), desc=f"epoch {epoch}", disable=not progress, leave=False, mininterval=1.0)
+        epoch_key = jax.random.fold_in(key, epoch)
+        for i in bar:
+            params, opt_state, loss = _train_step(
+                params, opt_state, tall, batches[i], jax.random.fold_in(epoch_key, i), scene_rows=scene_rows,
+                graphdef=graphdef, optimizer=optimizer, vae_config=vae_config, patch_config=patch_config)
+            losses.append(loss)
+            if i % 50 == 0:
+                bar.set_postfix(loss=f"{float(loss):.1f}")
+        losses = [np.asarray(jnp.stack(losses))]
+        val = evaluate(params, tall, scene_rows, val_table, vae_config, patch_config)
         train_loss = float(np.concatenate(losses).mean())
         improved = val["loss"] < best_val
         best_val = min(best_val, val["loss"])

@@ -278,3 +278,19 @@ def test_fit_and_predict_names_bad_inputs():
         fit_and_predict(config, rgb, depth, [good[0]._replace(grasp=np.full((1, 5), np.nan))], rgb, depth, seed=0)
     with pytest.raises(ValueError, match="one each per label"):
         fit_and_predict(config, rgb, depth, [good[0]._replace(positive=np.array([True, False]))], rgb, depth, seed=0)
+
+
+def test_vmapped_runs_train_exactly_like_looped_runs():
+    # The accelerator path (vmap over runs) and the CPU path (loop) must be the same computation.
+    images, targets = _tiny_problem(2)
+    results = []
+    for vmap_runs in (True, False):
+        config = BaselineConfig.ggcnn(input_size=48, batch=2, steps=2, eval_every=2, vmap_runs=vmap_runs)
+        results.append(train(config, images, targets, targets, jax.random.key(5)))
+    vmapped, looped = results
+    np.testing.assert_allclose(vmapped.train_loss, looped.train_loss, rtol=1e-4)
+    np.testing.assert_allclose(vmapped.val_history, looped.val_history, rtol=1e-4)
+    for a, b in zip(jax.tree.leaves(vmapped.params), jax.tree.leaves(looped.params)):
+        np.testing.assert_allclose(a, b, rtol=1e-3, atol=1e-5)
+    # Two runs are two different networks (own initialisation and augmentation).
+    assert not np.allclose(vmapped.train_loss[:, 0], vmapped.train_loss[:, 1])

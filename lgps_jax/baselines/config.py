@@ -38,6 +38,8 @@ class BaselineConfig:
       q_sigma, angle_sigma, width_sigma: Gaussian filters applied to the output maps before
         decoding (2, 2, 1 pixels in both papers' ``post_process_output``).
       fallback_width: opening (pixels) of the grasp returned when there is nothing to learn from.
+      vmap_runs: train / evaluate the runs of one call vmapped (True) or one after the other
+        (False); None: vmapped on accelerators, looped on CPU (see ``train.runs_in_parallel``).
     """
 
     arch: Literal["ggcnn", "grconvnet"] = "grconvnet"
@@ -57,6 +59,7 @@ class BaselineConfig:
     angle_sigma: float = 2.0
     width_sigma: float = 1.0
     fallback_width: float = 60.0
+    vmap_runs: bool | None = None
 
     def __post_init__(self):
         if self.arch not in _STRIDE:

@@ -24,7 +24,7 @@ import numpy as np
 from lgps_jax.baselines.augment import crop_transform, network_input, warp
 from lgps_jax.baselines.config import BaselineConfig
 from lgps_jax.baselines.maps import decode
-from lgps_jax.baselines.train import Targets, TrainedBaselines, apply, train
+from lgps_jax.baselines.train import Targets, TrainedBaselines, apply, runs_in_parallel, take_run, train
 from lgps_jax.geometry import DEFAULT_HEIGHT
 
 
@@ -54,19 +54,18 @@ def stack_rgbd(rgb, depth, name: str = "scenes"):
     return np.concatenate([rgb.astype(np.float32), depth[..., None].astype(np.float32)], axis=-1)
 
 
-@functools.partial(jax.jit, static_argnames=("config", "graphdef"))
-def _predict(config: BaselineConfig, graphdef, params, stats, images, centres):
-    def run(run_params, run_stats):
-        def one(args):
-            image, centre = args
-            transform = crop_transform(centre, 0.0, 1.0, image.shape[:2], config.input_size)
-            inputs = network_input(config, warp(image, transform, config.input_size))
-            maps, _ = apply(graphdef, run_params, run_stats, inputs[None], train=False)
-            return decode(config, maps[0], transform)
+def _predict_rows(config: BaselineConfig, graphdef, params, stats, images, centres):
+    """Grasps ``(B, 5)`` of one run on scenes ``(B, H, W, 4)`` cropped around ``centres (B, 2)``."""
+    shape = images.shape[1:3]
+    transforms = jax.vmap(lambda c: crop_transform(c, 0.0, 1.0, shape, config.input_size))(centres)
+    crops = jax.vmap(lambda image, t: warp(image, t, config.input_size))(images, transforms)
+    inputs = jax.vmap(functools.partial(network_input, config))(crops)
+    maps, _ = apply(graphdef, params, stats, inputs, train=False)
+    return jax.vmap(functools.partial(decode, config))(maps, transforms)
 
-        return jax.lax.map(one, (images, centres), batch_size=config.batch)
 
-    return jax.vmap(run)(params, stats)
+_predict_one = jax.jit(_predict_rows, static_argnames=("config", "graphdef"))
+_predict_all = jax.jit(jax.vmap(_predict_rows, in_axes=(None, None, 0, 0, None, None)), static_argnames=("config", "graphdef"))
 
 
 def predict(trained: TrainedBaselines, images, centres=None):
@@ -81,7 +80,19 @@ def predict(trained: TrainedBaselines, images, centres=None):
     centres = jnp.asarray(centres, jnp.float32)
     if centres.shape != (images.shape[0], 2):
         raise ValueError(f"predict: centres must be ({images.shape[0]}, 2) (x, y), got {centres.shape}")
-    return np.asarray(_predict(trained.config, trained.graphdef, trained.params, trained.stats, images, centres))
+    config, graphdef = trained.config, trained.graphdef
+    n_runs = trained.best_step.shape[0]
+    chunks = []
+    for start in range(0, images.shape[0], config.batch):
+        rows = (images[start : start + config.batch], centres[start : start + config.batch])
+        if runs_in_parallel(config):
+            chunks.append(np.asarray(_predict_all(config, graphdef, trained.params, trained.stats, *rows)))
+        else:
+            chunks.append(np.stack([
+                np.asarray(_predict_one(config, graphdef, *take_run((trained.params, trained.stats), r), *rows))
+                for r in range(n_runs)
+            ]))
+    return np.concatenate(chunks, axis=1)
 
 
 def fallback_grasps(config: BaselineConfig, image_shape: tuple[int, int], n_test: int):

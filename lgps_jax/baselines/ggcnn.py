@@ -7,8 +7,8 @@ convolution equals their four 1-channel heads). About 62k weights, as in the pap
 
 Their up-sampling layers are transposed convolutions; ours are nearest up-sampling by the same
 stride followed by a convolution of the same kernel size (same weight count). On XLA the backward
-pass of ``ConvTranspose`` is several times slower than up-sample + conv on CPU
-(``experiments/baselines_sanity.py --bench`` measures it), and resize-convolution avoids the
+pass of ``ConvTranspose`` was 32x slower than up-sample + conv on CPU (GR-ConvNet's 128->64 layer, 56->112 px,
+batch 8; ``experiments/baselines_sanity.py --bench``), and resize-convolution avoids the
 checkerboard artefacts of strided transposed convolutions (Odena et al., Distill 2016).
 """
 

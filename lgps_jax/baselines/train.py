@@ -3,7 +3,8 @@
 A *run* is one network trained on its own labels (one budget x replicate of the LGPS protocol).
 All runs of a call share one image stack ``(U, H, W, 4)`` = [r, g, b, depth] and differ in their
 :class:`Targets` (padded to common sizes), their initial weights and their random augmentation;
-``jax.vmap`` over the runs turns many small trainings into one accelerator-sized batch. Each run
+``jax.vmap`` over the runs turns many small trainings into one accelerator-sized batch (on CPU
+the runs are looped over instead, see :func:`runs_in_parallel`). Each run
 keeps the weights of its lowest validation loss and stops improving them after
 ``config.patience`` validations without progress (the others go on; a call ends when all
 are done or after ``config.steps``, rounded up to a multiple of ``config.eval_every``).
@@ -101,47 +102,69 @@ def _sample_batch(config: BaselineConfig, images, targets: Targets, key):
     return jax.vmap(example)(images[targets.scene[rows]], targets.grasps[rows], targets.mask[rows], keys)
 
 
-@functools.partial(jax.jit, static_argnames=("config", "graphdef"))
-def _train_chunk(config: BaselineConfig, graphdef, images, targets: Targets, carry, keys):
-    """``config.eval_every`` steps of every run: ``carry`` = (params, stats, opt_state), ``keys (R, 2)``."""
-    tx = _optimizer(config)
+def runs_in_parallel(config: BaselineConfig) -> bool:
+    """Whether runs are vmapped (one call for all) or looped over (one jitted call per run).
 
-    def step(state, key, run_targets):
-        params, stats, opt_state = state
-        inputs, maps = _sample_batch(config, images, run_targets, key)
-
-        def loss_fn(p):
-            out, new_stats = apply(graphdef, p, stats, inputs, train=True)
-            return map_loss(config, out, maps), new_stats
-
-        (loss, stats), grads = jax.value_and_grad(loss_fn, has_aux=True)(params)
-        updates, opt_state = tx.update(grads, opt_state, params)
-        return (optax.apply_updates(params, updates), stats, opt_state), loss
-
-    def run(state, run_targets, key):
-        return jax.lax.scan(
-            lambda s, k: step(s, k, run_targets), state, jax.random.split(key, config.eval_every)
-        )
-
-    return jax.vmap(run)(carry, targets, keys)
+    ``config.vmap_runs`` decides; None means vmap on accelerators, loop on CPU, where XLA turns a
+    vmap over weights into grouped convolutions ~7x slower than a loop of plain ones (measured by
+    ``experiments/baselines_sanity.py --bench``).
+    """
+    return config.vmap_runs if config.vmap_runs is not None else jax.default_backend() != "cpu"
 
 
-@functools.partial(jax.jit, static_argnames=("config", "graphdef"))
-def validation_loss(config: BaselineConfig, graphdef, images, targets: Targets, params, stats):
-    """Mean loss ``(R,)`` over each run's validation scenes, un-augmented crops; NaN where a run has none."""
+def _train_step(config: BaselineConfig, graphdef, images, targets: Targets, carry, key):
+    """One Adam step of one run: ``carry`` = (params, stats, opt_state) -> (carry, loss ``()``)."""
+    params, stats, opt_state = carry
+    inputs, maps = _sample_batch(config, images, targets, key)
 
-    def run(run_targets, run_params, run_stats):
-        def one(row):
-            scene, grasps, mask = row
-            inputs, maps = make_example(config, images[scene], grasps, mask)
-            out, _ = apply(graphdef, run_params, run_stats, inputs[None], train=False)
-            return map_loss(config, out[0], maps)
+    def loss_fn(p):
+        out, new_stats = apply(graphdef, p, stats, inputs, train=True)
+        return map_loss(config, out, maps), new_stats
 
-        losses = jax.lax.map(one, run_targets, batch_size=config.batch)
-        present = run_targets.mask.any(axis=-1)
-        return jnp.where(present.any(), jnp.sum(losses * present) / jnp.maximum(present.sum(), 1), jnp.nan)
+    (loss, stats), grads = jax.value_and_grad(loss_fn, has_aux=True)(params)
+    updates, opt_state = _optimizer(config).update(grads, opt_state, params)
+    return (optax.apply_updates(params, updates), stats, opt_state), loss
 
-    return jax.vmap(run)(targets, params, stats)
+
+def _row_losses(config: BaselineConfig, graphdef, images, scene, grasps, mask, params, stats):
+    """Un-augmented loss ``(B,)`` of one run on validation rows ``scene (B,)``, ``grasps (B, K, 5)``, ``mask (B, K)``."""
+    inputs, maps = jax.vmap(functools.partial(make_example, config))(images[scene], grasps, mask)
+    out, _ = apply(graphdef, params, stats, inputs, train=False)
+    return jax.vmap(functools.partial(map_loss, config))(out, maps)
+
+
+# Steps and validation chunks are Python loops over jitted calls on purpose: XLA:CPU runs the
+# convolutions of a lax.scan / lax.map body ~40x slower than the same convolutions outside a loop
+# (jaxlib 0.10.2), and on accelerators one call per step costs only the dispatch.
+_step_one = jax.jit(_train_step, static_argnames=("config", "graphdef"))
+_step_all = jax.jit(jax.vmap(_train_step, in_axes=(None, None, None, 0, 0, 0)), static_argnames=("config", "graphdef"))
+_losses_one = jax.jit(_row_losses, static_argnames=("config", "graphdef"))
+_losses_all = jax.jit(jax.vmap(_row_losses, in_axes=(None, None, None, 0, 0, 0, 0, 0)), static_argnames=("config", "graphdef"))
+
+
+def take_run(tree, run: int):
+    """Run ``run`` of a pytree with a leading run axis."""
+    return jax.tree.map(lambda leaf: leaf[run], tree)
+
+
+def _stack(trees):
+    return jax.tree.map(lambda *leaves: jnp.stack(leaves), *trees)
+
+
+def validation_loss(config: BaselineConfig, graphdef, images, targets: Targets, params, stats) -> np.ndarray:
+    """Mean loss ``(R,)`` over each run's validation rows (un-augmented crops); NaN where a run has none."""
+    chunks = []
+    for start in range(0, targets.scene.shape[1], config.batch):
+        rows = slice(start, start + config.batch)
+        args = (targets.scene[:, rows], targets.grasps[:, rows], targets.mask[:, rows], params, stats)
+        if runs_in_parallel(config):
+            chunks.append(np.asarray(_losses_all(config, graphdef, images, *args)))
+        else:
+            chunks.append(np.stack([np.asarray(_losses_one(config, graphdef, images, *take_run(args, r))) for r in range(len(args[0]))]))
+    losses = np.concatenate(chunks, axis=1)  # (R, V)
+    present = np.asarray(targets.mask).any(axis=-1)
+    with np.errstate(invalid="ignore"):
+        return np.where(present.any(axis=1), (losses * present).sum(axis=1) / present.sum(axis=1), np.nan)
 
 
 def _keep_best(take, best, current):
@@ -165,32 +188,48 @@ def train(config: BaselineConfig, images, train_targets: Targets, val_targets: T
     if empty.any():
         raise ValueError(f"train: runs {np.flatnonzero(empty).tolist()} have no positive grasp to train on")
     n_runs = train_targets.mask.shape[0]
+    parallel = runs_in_parallel(config)
     key_init, key_train = jax.random.split(key)
 
     graphdef, _, _ = nnx.split(make_model(config, nnx.Rngs(0)), nnx.Param, nnx.BatchStat)
-
     # Eager initialisation, one run after the other: each initialiser shape compiles once per process,
     # whereas a jitted vmap of the whole initialisation recompiles (slowly) for every number of runs.
-    runs = [nnx.as_pure(nnx.split(make_model(config, nnx.Rngs(k)), nnx.Param, nnx.BatchStat)[1:]) for k in jax.random.split(key_init, n_runs)]
-    params, stats = jax.tree.map(lambda *leaves: jnp.stack(leaves), *runs)
-    carry = (params, stats, jax.vmap(_optimizer(config).init)(params))
-    best_params, best_stats = jax.tree.map(jnp.copy, (carry[0], carry[1]))
-    best_loss = jnp.full((n_runs,), jnp.inf)
+    carries = []
+    for k in jax.random.split(key_init, n_runs):
+        params, stats = nnx.as_pure(nnx.split(make_model(config, nnx.Rngs(k)), nnx.Param, nnx.BatchStat)[1:])
+        carries.append((params, stats, _optimizer(config).init(params)))
+    if parallel:
+        carries = [_stack(carries)]
+    run_targets = [train_targets] if parallel else [take_run(train_targets, r) for r in range(n_runs)]
+
+    def current():
+        carry = carries[0] if parallel else _stack(carries)
+        return carry[0], carry[1]
+
+    best_params, best_stats = current()
+    best_loss = np.full(n_runs, np.inf)
     has_val = np.asarray(val_targets.mask).any(axis=(1, 2))
     bad = np.zeros(n_runs, int)
     done = np.zeros(n_runs, bool)
     best_step = np.zeros(n_runs, int)
     history, train_loss = [], []
     for chunk in range(max(1, math.ceil(config.steps / config.eval_every))):
-        keys = jax.random.split(jax.random.fold_in(key_train, chunk), n_runs)
-        carry, losses = _train_chunk(config, graphdef, images, train_targets, carry, keys)
-        train_loss.append(np.asarray(losses).mean(axis=1))
-        val = np.asarray(validation_loss(config, graphdef, images, val_targets, carry[0], carry[1]))
+        losses = []
+        for step in range(chunk * config.eval_every, (chunk + 1) * config.eval_every):
+            keys = jax.random.split(jax.random.fold_in(key_train, step), n_runs)
+            if parallel:
+                carries[0], loss = _step_all(config, graphdef, images, train_targets, carries[0], keys)
+            else:
+                out = [_step_one(config, graphdef, images, run_targets[r], carries[r], keys[r]) for r in range(n_runs)]
+                carries, loss = [c for c, _ in out], jnp.stack([l for _, l in out])
+            losses.append(loss)
+        train_loss.append(np.asarray(jnp.stack(losses)).mean(axis=0))
+        params, stats = current()
+        val = validation_loss(config, graphdef, images, val_targets, params, stats)
         history.append(val)
-        improved = np.where(has_val, val < np.asarray(best_loss), True)
-        take = improved & ~done
-        best_params, best_stats = _keep_best(jnp.asarray(take), (best_params, best_stats), (carry[0], carry[1]))
-        best_loss = jnp.where(take, jnp.asarray(np.nan_to_num(val, nan=np.inf)), best_loss)
+        take = np.where(has_val, val < best_loss, True) & ~done
+        best_params, best_stats = _keep_best(jnp.asarray(take), (best_params, best_stats), (params, stats))
+        best_loss = np.where(take, val, best_loss)
         best_step = np.where(take, (chunk + 1) * config.eval_every, best_step)
         bad = np.where(take, 0, np.where(done, bad, bad + 1))
         done |= has_val & (bad >= config.patience)
