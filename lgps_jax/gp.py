@@ -100,8 +100,10 @@ def heuristic_kernel(codes, labels_mask, config: GPConfig):
 
 def _initial_family(codes, labels_mask, key, config: GPConfig):
     n, d = codes.shape
-    # Valid labels first, in random order; the first M become the inducing inputs.
-    order = jnp.argsort(jnp.where(labels_mask, 0.0, 1.0) + jax.random.uniform(key, (n,)) * 0.5)
+    # Valid labels first, in a random order; the first M become the inducing inputs. Each label's
+    # priority depends on its index alone (fold_in), so padding the label set changes nothing.
+    priority = jax.vmap(lambda i: jax.random.uniform(jax.random.fold_in(key, i)))(jnp.arange(n))
+    order = jnp.argsort(jnp.where(labels_mask, priority, 2.0))
     slots = order[: config.num_inducing] if n >= config.num_inducing else jnp.concatenate(
         [order, jnp.full((config.num_inducing - n,), -1)])
     used = (slots >= 0) & labels_mask[jnp.clip(slots, 0)]
@@ -121,11 +123,6 @@ def negative_elbo(q, codes, labels, labels_mask):
     return -(jnp.sum(jnp.where(labels_mask, ell.reshape(-1), 0.0)) - q.prior_kl())
 
 
-def _trainable_spec(q, learn_inducing):
-    spec = jax.tree.map(eqx.is_inexact_array, q)
-    return eqx.tree_at(lambda t: t.inducing_inputs, spec, replace=jax.tree.map(lambda _: learn_inducing, spec.inducing_inputs))
-
-
 @partial(jax.jit, static_argnames="config")
 def fit(codes, labels, labels_mask, key, config: GPConfig = GPConfig()) -> PreferenceGP:
     """Fits the classifier to padded labels.
@@ -143,9 +140,11 @@ def fit(codes, labels, labels_mask, key, config: GPConfig = GPConfig()) -> Prefe
     labels = jnp.asarray(labels, jnp.float32)
     labels_mask = jnp.asarray(labels_mask, bool)
     q0, _ = _initial_family(codes, labels_mask, key, config)
-    learn_inducing = codes.shape[0] > config.num_inducing
-    params, static = eqx.partition(q0, _trainable_spec(q0, learn_inducing))
+    params, static = eqx.partition(q0, eqx.is_inexact_array)
     optimizer = optax.adam(config.learning_rate)
+    # Inducing inputs move only when there are more labels than inducing points; otherwise they
+    # *are* the labels (exact GP). Decided on the labels' count, not on the padded length.
+    learn_inducing = labels_mask.sum() > config.num_inducing
 
     def loss(p):
         return negative_elbo(eqx.combine(p, static), codes, labels, labels_mask)
@@ -153,6 +152,8 @@ def fit(codes, labels, labels_mask, key, config: GPConfig = GPConfig()) -> Prefe
     def step(carry, _):
         p, state = carry
         value, grads = jax.value_and_grad(loss)(p)
+        grads = eqx.tree_at(lambda q: q.inducing_inputs.value, grads,
+                            replace_fn=lambda g: jnp.where(learn_inducing, g, 0.0))
         # No label at all: leave the prior untouched (the ELBO is then the KL alone).
         grads = jax.tree.map(lambda g: jnp.where(labels_mask.any(), g, 0.0), grads)
         updates, state = optimizer.update(grads, state, p)

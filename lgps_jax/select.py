@@ -8,6 +8,7 @@ GP regressor -> grasp height from the depth image.
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -38,6 +39,17 @@ class Encoder(eqx.Module):
     def __call__(self, image7: jax.Array, poses: jax.Array) -> jax.Array:
         """Latent codes (N, D) of the patches at poses (N, 3) or grasps (N, 5) of image7 (H, W, 7)."""
         return encode(self.params, extract_patches(image7, poses, self.patch_config), self.vae_config)
+
+
+DEFAULT_VAE = Path(__file__).resolve().parent / "assets" / "vae_cornell.msgpack"
+
+
+def load_encoder(path: str | Path = DEFAULT_VAE) -> Encoder:
+    """The encoder of a VAE saved by ``lgps_jax.vae_training.save_model`` (default: the committed Cornell one)."""
+    from lgps_jax.vae_training import load_model
+
+    params, vae_config, patch_config, _ = load_model(path)
+    return Encoder(params=params, vae_config=vae_config, patch_config=patch_config)
 
 
 class LGPSModel(eqx.Module):

@@ -216,3 +216,17 @@ def run_loop(method: Method, problem: SweepProblem, seed: int = 0) -> SweepResul
     outs = [[_single(method, arrays, jnp.asarray(problem.label_index[i, j]), jnp.asarray(problem.label_mask[i, j]),
                      jnp.asarray(problem.test_scenes[j]), keys[i, j]) for j in range(r)] for i in range(b)]
     return SweepResult(*(np.stack([np.stack([np.asarray(o[k]) for o in row]) for row in outs]) for k in range(3)))
+
+
+def save_problem(problem: SweepProblem, path) -> None:
+    """Writes a problem's arrays to one ``.npz`` (to run the sweep on another machine)."""
+    np.savez_compressed(path, **dataclasses.asdict(problem))
+
+
+def load_problem(path) -> SweepProblem:
+    """Reads a problem written by :func:`save_problem`."""
+    with np.load(path) as f:
+        missing = {field.name for field in dataclasses.fields(SweepProblem)} - set(f.files)
+        if missing:
+            raise ValueError(f"sweep problem {path} lacks arrays {sorted(missing)}; expected a save_problem file")
+        return SweepProblem(**{field.name: f[field.name] for field in dataclasses.fields(SweepProblem)})

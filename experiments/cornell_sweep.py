@@ -1,0 +1,190 @@
+"""The paper's label-budget sweep on Cornell: LGPS, Ours-LR and random choice, each ONE compiled call.
+
+    python -m experiments.cornell_sweep                      # folder from ../shared/data/cornell
+    python -m experiments.cornell_sweep --save-problem p.npz  # also write the encoded problem
+    python -m experiments.cornell_sweep --problem p.npz      # run on a problem built elsewhere
+
+Protocol (Fleytoux et al.): one test scene per object, labels drawn from the other scenes'
+positive and negative rectangles; budgets 0, 10, 20, ... and the whole pool; 5 replicates, each with
+its own split seed and label draw. Every (budget, replicate) fit of a method runs vmapped in one
+``jax.jit`` call; the same fits are also run as a Python loop of jitted single fits in the same
+process for the speed ratio.
+
+Writes under ``experiments/results/``: ``cornell_sweep.json`` ({method: {budget: {mean, std,
+scores}}} + timings, device, versions), ``cornell_predictions.jsonl`` (one line per method, budget,
+replicate and test scene: exactly the grasp that was scored) and ``cornell_sweep.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import time
+from pathlib import Path
+
+import lgps_jax  # noqa: F401  (XLA flags before jax)
+import jax
+import numpy as np
+
+from experiments._common import REPO, load_scenes, machine_info, scene_candidates
+from lgps_jax import gp
+from lgps_jax.data import label_pool, object_split
+from lgps_jax.encoding import encode_scene_grasps
+from lgps_jax.logreg import LogRegConfig
+from lgps_jax.select import DEFAULT_VAE, load_encoder
+from lgps_jax.sweep import (ALL, build_problem, lgps_method, load_problem, logreg_method, random_method, run_loop,
+                            run_sweep, save_problem)
+
+PAPER = {"LGPS (paper, full Cornell)": [(16, 66.0), (68, 76.0), (80, 80.0), (344, 89.5)],
+         "GR-ConvNet (paper)": [(68, 55.0)], "GG-CNN (paper)": [(68, 49.0)], "random (paper)": [(0, 29.0)]}
+
+
+def build(args) -> tuple:
+    scenes = load_scenes(args.root, args.pack)
+    candidates = scene_candidates(scenes, args.candidates, args.root)
+    encoder = load_encoder(args.vae)
+    t0 = time.perf_counter()
+    cand_codes = encode_scene_grasps(encoder, scenes, candidates)
+    pool = label_pool(scenes, np.arange(len(scenes)))
+    by_scene = [pool.grasps[pool.scene_index == i] for i in range(len(scenes))]
+    label_codes_by_scene = encode_scene_grasps(encoder, scenes, by_scene)
+    # label_pool orders labels scene by scene, so concatenating per-scene codes keeps its order.
+    label_codes = np.concatenate([c for c in label_codes_by_scene if len(c)])
+    t_encode = time.perf_counter() - t0
+    # Budgets run in steps up to the smallest replicate's pool; "all" takes each replicate's whole pool.
+    smallest_pool = min(int(np.isin(pool.scene_index, object_split(scenes, args.seed + r).pool_indices).sum())
+                        for r in range(args.replicates))
+    largest = min(smallest_pool, args.max_budget)
+    budgets = list(range(0, largest + 1, args.budget_step)) + [ALL]
+    problem = build_problem(scenes, candidates, cand_codes, label_codes, budgets, args.replicates, args.seed)
+    scene_ids = [s.scene_id for s in scenes]
+    return problem, scene_ids, {"encode_seconds": t_encode, "n_candidates": int(sum(len(c) for c in candidates)),
+                                "n_labels": int(len(label_codes))}
+
+
+def timed(fn, *args):
+    t0 = time.perf_counter()
+    out = fn(*args)
+    jax.block_until_ready(jax.tree.leaves(dataclasses.asdict(out)) if dataclasses.is_dataclass(out) else out)
+    return out, time.perf_counter() - t0
+
+
+def budget_key(problem, b) -> str:
+    return "all" if problem.budgets[b] == ALL else str(int(problem.budgets[b]))
+
+
+def summarise(problem, result) -> dict:
+    per_rep = result.correct.mean(axis=2) * 100  # (B, R)
+    out = {}
+    for b in range(len(problem.budgets)):
+        out[budget_key(problem, b)] = {"mean": float(per_rep[b].mean()), "std": float(per_rep[b].std()),
+                                       "scores": [float(x) for x in per_rep[b]],
+                                       "n_labels": [int(x) for x in problem.budget_size[b]]}
+    return out
+
+
+def plot(summary: dict, problem, path: Path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 5))
+    for name, per_budget in summary.items():
+        xs = np.array([np.mean(v["n_labels"]) for v in per_budget.values()])
+        mean = np.array([v["mean"] for v in per_budget.values()])
+        std = np.array([v["std"] for v in per_budget.values()])
+        line, = ax.plot(xs, mean, label=name, lw=1.8)
+        ax.fill_between(xs, mean - std, mean + std, color=line.get_color(), alpha=0.15)
+    markers = iter("o^sv")
+    for name, pts in PAPER.items():
+        ax.scatter(*zip(*pts), marker=next(markers), color="k", zorder=5, s=28, label=name)
+    ax.set_xlabel("number of labels")
+    ax.set_ylabel("test scenes right (rectangle metric, %)")
+    ax.set_title(f"Cornell folder 01: {problem.test_scenes.shape[1]} test scenes (one per object), "
+                 f"{problem.test_scenes.shape[0]} replicates")
+    ax.set_ylim(0, 100)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--root", default=str(REPO.parent / "shared" / "data" / "cornell"))
+    ap.add_argument("--pack", default=None)
+    ap.add_argument("--candidates", default=str(REPO / "experiments" / "cache" / "cornell_candidates.npz"))
+    ap.add_argument("--vae", default=str(DEFAULT_VAE))
+    ap.add_argument("--problem", default=None, help="load an encoded problem instead of building it")
+    ap.add_argument("--save-problem", default=None)
+    ap.add_argument("--replicates", type=int, default=5)
+    ap.add_argument("--budget-step", type=int, default=10)
+    ap.add_argument("--max-budget", type=int, default=10**9)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--gp-steps", type=int, default=gp.GPConfig.steps)
+    ap.add_argument("--inducing", type=int, default=gp.GPConfig.num_inducing)
+    ap.add_argument("--loop", choices=("lgps", "all", "none"), default="lgps",
+                    help="which methods also run as a Python loop for the speed ratio")
+    ap.add_argument("--out", default=str(REPO / "experiments" / "results"))
+    ap.add_argument("--tag", default="cornell")
+    args = ap.parse_args(argv)
+
+    info = {}
+    if args.problem:
+        problem = load_problem(args.problem)
+        with np.load(args.problem) as f:
+            scene_ids = list(f["scene_ids"]) if "scene_ids" in f.files else None
+    else:
+        problem, scene_ids, info = build(args)
+        if args.save_problem:
+            save_problem(problem, args.save_problem)
+            with np.load(args.save_problem) as f:
+                arrays = dict(f)
+            np.savez_compressed(args.save_problem, scene_ids=np.array(scene_ids), **arrays)
+    gp_config = gp.GPConfig(steps=args.gp_steps, num_inducing=args.inducing)
+    methods = {"LGPS": lgps_method(gp_config), "Ours-LR": logreg_method(LogRegConfig(), gp_config),
+               "random": random_method(gp_config)}
+    summary, timings, results = {}, {}, {}
+    for name, method in methods.items():
+        _, first = timed(run_sweep, method, problem, args.seed)
+        result, steady = timed(run_sweep, method, problem, args.seed)
+        timings[name] = {"sweep_first_call_seconds": first, "sweep_seconds": steady,
+                         "fits": int(problem.label_index.shape[0] * problem.label_index.shape[1])}
+        if args.loop == "all" or (args.loop == "lgps" and name == "LGPS"):
+            _, loop_first = timed(run_loop, method, problem, args.seed)
+            loop, loop_steady = timed(run_loop, method, problem, args.seed)
+            timings[name].update(loop_first_call_seconds=loop_first, loop_seconds=loop_steady,
+                                 speedup=loop_steady / steady,
+                                 loop_matches_sweep=bool((loop.correct == result.correct).mean() > 0.99))
+        summary[name], results[name] = summarise(problem, result), result
+        row = {k: round(summary[name][k]["mean"], 1) for k in ("0", "10", "20", "40", "80", "160", "320", "all") if k in summary[name]}
+        print(f"{name:8s} {row}  sweep {steady:.2f}s" + (f", loop {timings[name]['loop_seconds']:.2f}s "
+              f"(x{timings[name]['speedup']:.1f})" if "loop_seconds" in timings[name] else ""), flush=True)
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    payload = {**summary, "_meta": {"timings": timings, "machine": machine_info(), "gp_config": dataclasses.asdict(gp_config),
+                                    "replicates": args.replicates, "seed": args.seed, **info,
+                                    "test_scenes": problem.test_scenes.tolist()}}
+    (out / f"{args.tag}_sweep.json").write_text(json.dumps(payload, indent=1))
+    with open(out / f"{args.tag}_predictions.jsonl", "w") as f:
+        for name, result in results.items():
+            for b in range(len(problem.budgets)):
+                for r in range(problem.test_scenes.shape[0]):
+                    for t, scene in enumerate(problem.test_scenes[r]):
+                        x, y, theta, width, height = (float(v) for v in result.grasps[b, r, t])
+                        f.write(json.dumps({"method": name, "budget": budget_key(problem, b),
+                                            "n_labels": int(problem.budget_size[b, r]), "replicate": r,
+                                            "scene": str(scene_ids[scene]) if scene_ids else int(scene),
+                                            "x": x, "y": y, "theta": theta, "width": width, "height": height,
+                                            "score": float(result.scores[b, r, t]),
+                                            "correct": bool(result.correct[b, r, t])}) + "\n")
+    plot(summary, problem, out / f"{args.tag}_sweep.png")
+    return payload
+
+
+if __name__ == "__main__":
+    main()

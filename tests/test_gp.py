@@ -1,0 +1,122 @@
+"""Preference GP: separable data, padding equivalence, vmapped fits, and every label-set edge case."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from lgps_jax import gp
+from lgps_jax.select import choose
+
+CONFIG = gp.GPConfig(num_inducing=32, steps=150)
+
+
+def _toy(n=30, d=4, seed=0):
+    x = jax.random.normal(jax.random.key(seed), (n, d))
+    return x, (x[:, 0] > 0).astype(jnp.float32)
+
+
+def test_separable_toy_data():
+    x, y = _toy()
+    model = gp.fit(x, y, jnp.ones(len(x), bool), jax.random.key(0), CONFIG)
+    xt = jax.random.normal(jax.random.key(7), (300, 4))
+    prob, mean, var = gp.predict(model, xt)
+    assert prob.shape == mean.shape == var.shape == (300,)
+    assert float(jnp.mean((prob > 0.5) == (xt[:, 0] > 0))) > 0.9
+    assert bool(jnp.all((prob >= 0) & (prob <= 1)))
+    assert bool(jnp.all(var > 0))
+
+
+def test_padded_masked_fit_equals_unpadded_fit():
+    x, y = _toy()
+    xt = jax.random.normal(jax.random.key(3), (50, 4))
+    plain = gp.fit(x, y, jnp.ones(30, bool), jax.random.key(1), CONFIG)
+    junk = jax.random.normal(jax.random.key(9), (12, 4)) * 3
+    padded = gp.fit(jnp.concatenate([x, junk]), jnp.concatenate([y, jnp.ones(12)]),
+                    jnp.arange(42) < 30, jax.random.key(1), CONFIG)
+    np.testing.assert_allclose(gp.predict(padded, xt)[0], gp.predict(plain, xt)[0], atol=2e-4)
+
+
+def test_more_labels_than_inducing_points_learns_inducing_inputs():
+    x, y = _toy(n=60)
+    config = gp.GPConfig(num_inducing=16, steps=150)
+    model = gp.fit(x, y, jnp.ones(60, bool), jax.random.key(0), config)
+    assert model.q.inducing_inputs.value.shape == (16, 4)
+    xt = jax.random.normal(jax.random.key(7), (300, 4))
+    assert float(jnp.mean((gp.predict(model, xt)[0] > 0.5) == (xt[:, 0] > 0))) > 0.85
+
+
+def test_vmapped_fits_equal_single_fits():
+    x, y = _toy()
+    masks = jnp.stack([jnp.arange(30) < n for n in (5, 12, 30)])
+    batch = jax.vmap(lambda m: gp.fit(x, y, m, jax.random.key(1), CONFIG))(masks)
+    xt = jax.random.normal(jax.random.key(4), (20, 4))
+    batched = jax.vmap(lambda m: gp.predict(m, xt)[0])(batch)
+    for i, m in enumerate(masks):
+        single = gp.predict(gp.fit(x, y, m, jax.random.key(1), CONFIG), xt)[0]
+        np.testing.assert_allclose(batched[i], single, atol=1e-4)
+
+
+def test_zero_labels_is_the_prior_and_choice_is_random():
+    x, y = _toy()
+    model = gp.fit(x, y, jnp.zeros(30, bool), jax.random.key(0), CONFIG)
+    prob, _, var = gp.predict(model, x)
+    np.testing.assert_allclose(prob, 0.5, atol=1e-6)
+    valid = jnp.ones(30, bool)
+    picks = [int(choose(prob, valid, jax.random.key(s))) for s in range(200)]
+    assert picks == [int(choose(prob, valid, jax.random.key(s))) for s in range(200)]  # seeded
+    counts = np.bincount(picks, minlength=30)
+    assert (counts > 0).sum() > 20  # spread over (almost) all candidates, not index 0
+    # Padding is never chosen.
+    assert int(choose(prob, jnp.arange(30) < 3, jax.random.key(0))) < 3
+
+
+@pytest.mark.parametrize("label", [1.0, 0.0])
+def test_one_class_label_sets(label):
+    x, _ = _toy()
+    near = x[:5] + 0.01
+    far = x[:5] + 6.0
+    model = gp.fit(x[:5], jnp.full(5, label), jnp.ones(5, bool), jax.random.key(0), CONFIG)
+    p_near, p_far = gp.predict(model, near)[0], gp.predict(model, far)[0]
+    assert bool(jnp.all(jnp.isfinite(p_near)))
+    if label == 1.0:  # all positive: prefer what looks like the positives
+        assert float(p_near.min()) > float(p_far.max())
+    else:  # all negative: avoid what looks like the negatives
+        assert float(p_near.max()) < float(p_far.min())
+
+
+def test_duplicate_and_single_labels():
+    x, y = _toy()
+    dup_x = jnp.concatenate([x[:6], x[:6]])
+    dup_y = jnp.concatenate([y[:6], y[:6]])
+    model = gp.fit(dup_x, dup_y, jnp.ones(12, bool), jax.random.key(0), CONFIG)
+    prob = gp.predict(model, x)[0]
+    assert bool(jnp.all(jnp.isfinite(prob)))
+    single = gp.fit(x[:1], jnp.ones(1), jnp.ones(1, bool), jax.random.key(0), CONFIG)
+    p = gp.predict(single, x)[0]
+    assert int(jnp.argmax(p)) == 0 and float(p[0]) > 0.5
+
+
+def test_opening_regressor():
+    x, y = _toy()
+    openings = 30.0 + 10.0 * x[:, 1]
+    positive = y > 0.5
+    model = gp.fit(x, y, jnp.ones(30, bool), jax.random.key(0), CONFIG)
+    kernel = model.q.model.prior.kernel
+    reg = gp.fit_opening(x, openings, positive, kernel, CONFIG)
+    assert float(reg.mean) == pytest.approx(float(openings[positive].mean()), rel=1e-5)
+    err = jnp.abs(gp.predict_opening(reg, x) - openings)[positive]
+    assert float(err.mean()) < float(jnp.abs(openings[positive] - openings[positive].mean()).mean())
+    # Far from every positive the prediction falls back to the prior mean.
+    np.testing.assert_allclose(gp.predict_opening(reg, x + 50.0), reg.mean, atol=1e-3)
+    none = gp.fit_opening(x, openings, jnp.zeros(30, bool), kernel, CONFIG)
+    np.testing.assert_allclose(gp.predict_opening(none, x), CONFIG.default_opening)
+
+
+def test_matern_kernel_fits_too():
+    x, y = _toy()
+    config = gp.GPConfig(kernel="matern52", num_inducing=32, steps=150)
+    model = gp.fit(x, y, jnp.ones(30, bool), jax.random.key(0), config)
+    assert float(jnp.mean((gp.predict(model, x)[0] > 0.5) == (y > 0.5))) > 0.9

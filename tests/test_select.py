@@ -1,0 +1,73 @@
+"""select() end to end on real Cornell scenes with a tiny (untrained) VAE."""
+
+from __future__ import annotations
+
+import warnings
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from lgps_jax import gp
+from lgps_jax.data import load_cornell
+from lgps_jax.geometry import closing_axis
+from lgps_jax.patches import PatchConfig
+from lgps_jax.select import Encoder, fit_model, grasp_height, select
+from lgps_jax.vae import VAEConfig, init_vae
+
+TINY = VAEConfig(patch_size=16, widths=(8, 16), hidden=32, latent_dim=4)
+
+
+@pytest.fixture(scope="module")
+def scenes(cornell_root):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return load_cornell(cornell_root, scene_ids=["pcd0100", "pcd0101"])
+
+
+@pytest.fixture(scope="module")
+def encoder():
+    _, params = init_vae(TINY)
+    return Encoder(params=params, vae_config=TINY, patch_config=PatchConfig(size=16, scale=8.0))
+
+
+def test_select_end_to_end(scenes, encoder):
+    train, test = scenes
+    model = fit_model(encoder, [train], [np.concatenate([train.positives, train.negatives])],
+                      [np.r_[np.ones(len(train.positives), bool), np.zeros(len(train.negatives), bool)]],
+                      gp.GPConfig(num_inducing=16, steps=50))
+    sel = select(test, model, seed=0)
+    n = len(sel.candidates)
+    assert sel.scores.shape == (n,) and n > 10
+    assert np.all((sel.scores >= 0) & (sel.scores <= 1))
+    assert sel.index == int(np.argmax(sel.scores))
+    np.testing.assert_allclose(sel.grasp[:3], sel.candidates[sel.index], atol=1e-5)
+    assert sel.grasp[4] == 38.0
+    assert 5.0 < sel.grasp[3] < 200.0  # an opening from the positives' regression
+    # z: the closest depth in the opening x 5 px crop, against a brute-force scan of that crop.
+    x, y, theta, width = sel.grasp[:4]
+    along = np.asarray(closing_axis(np.float32(theta)))
+    across = np.array([-along[1], along[0]])
+    pts = [(x, y) + u * along + v * across for u in np.linspace(-width / 2, width / 2, 200) for v in range(-2, 3)]
+    brute = min(test.depth[int(round(py)), int(round(px))] for px, py in pts)
+    assert sel.z == pytest.approx(brute, abs=0.02)
+    assert sel.z <= float(test.depth[int(round(y)), int(round(x))]) + 1e-3
+
+
+def test_zero_labels_select_random_candidates(scenes, encoder):
+    model = fit_model(encoder, [], [], [], gp.GPConfig(num_inducing=8, steps=5))
+    picks = {select(scenes[1], model, seed=s).index for s in range(6)}
+    assert len(picks) > 1  # a seeded random choice, not always the first candidate
+    assert select(scenes[1], model, seed=3).index == select(scenes[1], model, seed=3).index
+    np.testing.assert_allclose(select(scenes[1], model).grasp[3], gp.GPConfig().default_opening)
+
+
+def test_grasp_height_on_a_step():
+    depth = jnp.ones((40, 60), jnp.float32).at[:, 30:].set(0.5)
+    assert float(grasp_height(depth, jnp.array([20.0, 20.0, 0.0, 30.0, 38.0]))) == pytest.approx(0.5, abs=1e-5)
+    assert float(grasp_height(depth, jnp.array([10.0, 20.0, 0.0, 10.0, 38.0]))) == pytest.approx(1.0, abs=1e-5)
+
+
+def test_fit_model_rejects_mismatched_labels(scenes, encoder):
+    with pytest.raises(ValueError, match="pcd0100 has 3 grasps but 2 labels"):
+        fit_model(encoder, [scenes[0]], [scenes[0].positives[:3]], [np.ones(2, bool)])

@@ -1,0 +1,92 @@
+"""The vmapped label-budget sweep: same answers as the Python loop, honest scoring, nested draws."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+from lgps_jax import gp
+from lgps_jax.data import label_pool, load_cornell
+from lgps_jax.metrics import rectangle_match
+from lgps_jax.sweep import ALL, build_problem, lgps_method, load_problem, logreg_method, random_method, run_loop, run_sweep, save_problem
+
+CONFIG = gp.GPConfig(num_inducing=16, steps=40)
+
+
+def _features(poses):
+    """Stand-in codes that carry real signal: position and doubled angle of the grasp."""
+    poses = np.asarray(poses, np.float32)
+    return np.c_[poses[:, 0] / 60, poses[:, 1] / 60, np.cos(2 * poses[:, 2]), np.sin(2 * poses[:, 2])].astype(np.float32)
+
+
+@pytest.fixture(scope="module")
+def problem(cornell_root):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        scenes = load_cornell(cornell_root, scene_ids=[f"pcd01{i:02d}" for i in range(0, 12)])
+    rng = np.random.default_rng(0)
+    # Candidates: jittered copies of each scene's labels plus random poses (no generator: fast).
+    candidates = []
+    for s in scenes:
+        labels = np.concatenate([s.positives, s.negatives])[:, :3]
+        noise = rng.normal(0, [3, 3, 0.2], labels.shape)
+        rand = np.c_[rng.uniform(200, 440, 20), rng.uniform(150, 330, 20), rng.uniform(-1.5, 1.5, 20)]
+        candidates.append(np.concatenate([labels + noise, rand]).astype(np.float32))
+    pool = label_pool(scenes, np.arange(len(scenes)))
+    return scenes, build_problem(scenes, candidates, [_features(c) for c in candidates], _features(pool.grasps),
+                                 [0, 5, 10, ALL], n_replicates=2, seed=0)
+
+
+def test_problem_layout(problem):
+    scenes, p = problem
+    objects = {s.object_id for s in scenes}
+    assert p.test_scenes.shape == (2, len(objects))
+    for r in range(2):
+        test = set(p.test_scenes[r].tolist())
+        drawn = p.label_index[-1, r][p.label_mask[-1, r]]
+        assert not test & set(p.label_scene[drawn].tolist())  # labels never come from test scenes
+        assert p.budget_size[-1, r] == len(drawn) == len(set(drawn.tolist()))
+        for b in range(len(p.budgets) - 1):  # nested draws: a budget extends the smaller one
+            small = p.label_index[b, r][p.label_mask[b, r]]
+            assert small.tolist() == drawn[: len(small)].tolist()
+    assert p.budget_size[:3].tolist() == [[0, 0], [5, 5], [10, 10]]
+
+
+@pytest.mark.parametrize("make", [lambda: lgps_method(CONFIG), lambda: logreg_method(gp_config=CONFIG), lambda: random_method(CONFIG)])
+def test_vmapped_sweep_equals_python_loop(problem, make):
+    _, p = problem
+    method = make()
+    swept, looped = run_sweep(method, p, seed=3), run_loop(method, p, seed=3)
+    np.testing.assert_array_equal(swept.correct, looped.correct)
+    np.testing.assert_allclose(swept.grasps, looped.grasps, atol=1e-3)
+
+
+def test_results_rescore_and_learn(problem):
+    scenes, p = problem
+    result = run_sweep(lgps_method(CONFIG), p, seed=0)
+    b, r, t = result.correct.shape
+    assert (b, r, t) == (4, 2, p.test_scenes.shape[1])
+    for i in range(b):
+        for j in range(r):
+            for k, s in enumerate(p.test_scenes[j]):
+                grasp = result.grasps[i, j, k]
+                assert grasp[4] == 38.0
+                # the chosen pose is one of the scene's candidates
+                cands = p.cand_poses[s][p.cand_mask[s]]
+                assert np.min(np.abs(cands - grasp[:3]).sum(1)) < 1e-4
+                assert bool(rectangle_match(grasp, scenes[s].positives)) == bool(result.correct[i, j, k])
+    # Candidates near labels make this easy: with all labels LGPS beats its own 0-label choice.
+    assert result.correct[-1].mean() > result.correct[0].mean()
+
+
+def test_problem_round_trip(problem, tmp_path):
+    _, p = problem
+    save_problem(p, tmp_path / "p.npz")
+    q = load_problem(tmp_path / "p.npz")
+    np.testing.assert_array_equal(q.label_index, p.label_index)
+    np.save(tmp_path / "bad.npy", np.zeros(3))
+    np.savez(tmp_path / "bad.npz", x=np.zeros(3))
+    with pytest.raises(ValueError, match="lacks arrays"):
+        load_problem(tmp_path / "bad.npz")

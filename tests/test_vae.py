@@ -1,0 +1,115 @@
+"""beta-VAE: shapes, a few-step loss decrease, checkpoints that survive crashes and refuse bad files."""
+
+from __future__ import annotations
+
+import os
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from lgps_jax import checkpoint
+from lgps_jax.patches import PatchConfig, extract_patches
+from lgps_jax.vae import VAEConfig, encode, init_vae, reconstruct
+from lgps_jax.vae_training import TrainConfig, load_model, save_model, stack_images, train_vae, _cut
+
+TINY = VAEConfig(patch_size=16, widths=(8, 16), hidden=32, latent_dim=4)
+TINY_PATCH = PatchConfig(size=16, scale=2.0)
+
+
+def _data(seed=0, n=240):
+    rng = np.random.default_rng(seed)
+    yy, xx = np.mgrid[0:48, 0:64]
+    images = np.stack([np.sin(xx / (4 + s) + c) * np.cos(yy / (5 + c)) for s in range(2) for c in range(1)])
+    images = np.repeat(images[..., None], 7, -1).astype(np.float32) * 0.8
+    cands = np.c_[rng.integers(0, 2, n), rng.uniform(8, 56, n), rng.uniform(8, 40, n), rng.uniform(-1.5, 1.5, n)]
+    return jnp.asarray(images), cands.astype(np.float32)
+
+
+def test_shapes_and_ranges():
+    config = VAEConfig()
+    _, params = init_vae(config)
+    x = jax.random.uniform(jax.random.key(0), (3, 128, 128, 7), minval=-1, maxval=1)
+    assert encode(params, x, config).shape == (3, 32)
+    out = reconstruct(params, x, config)
+    assert out.shape == (3, 128, 128, 7)
+    assert float(jnp.abs(out).max()) <= 1.0  # tanh output
+    with pytest.raises(ValueError, match=r"\(N, 128, 128, 7\)"):
+        encode(params, jnp.zeros((3, 64, 64, 7)), config)
+
+
+def test_config_rejects_patch_size_not_divisible():
+    with pytest.raises(ValueError, match="divisible"):
+        VAEConfig(patch_size=100, widths=(8, 16, 32))
+
+
+def test_encode_is_per_candidate():
+    _, params = init_vae(TINY)
+    x = jax.random.uniform(jax.random.key(1), (5, 16, 16, 7), minval=-1, maxval=1)
+    batched = encode(params, x, TINY)
+    single = jnp.concatenate([encode(params, x[i : i + 1], TINY) for i in range(5)])
+    np.testing.assert_allclose(batched, single, atol=1e-5)
+
+
+def test_stacked_cut_equals_per_scene_extraction():
+    images, cands = _data()
+    tall = stack_images(images, TINY_PATCH)
+    rows = tall.shape[0] // images.shape[0]
+    got = _cut(tall, rows, jnp.asarray(cands[:20]), TINY_PATCH)
+    want = jnp.concatenate([extract_patches(images[int(c[0])], c[None, 1:], TINY_PATCH) for c in cands[:20]])
+    np.testing.assert_allclose(got, want, atol=2e-4)
+
+
+def test_training_decreases_validation_loss_and_resumes(tmp_path):
+    images, cands = _data()
+    ck = tmp_path / "state.msgpack"
+    config = TrainConfig(batch_size=16, max_epochs=3, min_train_patches=320, patience=10)
+    params, history = train_vae(images, cands, TINY, config, TINY_PATCH, checkpoint_path=ck, progress=False)
+    assert history["n_train_patches"] >= 320
+    assert history["val_loss"][-1] < history["val_loss"][0]
+    assert history["epoch"] == [0, 1, 2]
+    # Resuming with more epochs continues from the saved state instead of starting over.
+    more = TrainConfig(batch_size=16, max_epochs=4, min_train_patches=320, patience=10)
+    with pytest.raises(checkpoint.CheckpointError, match="other configs"):
+        train_vae(images, cands, TINY, more, TINY_PATCH, checkpoint_path=ck, progress=False)
+    _, resumed = train_vae(images, cands, TINY, config, TINY_PATCH, checkpoint_path=ck, progress=False)
+    assert resumed["epoch"] == [0, 1, 2]  # nothing left to do: the saved history comes back
+
+
+def test_model_round_trip_and_bad_files(tmp_path):
+    _, params = init_vae(TINY)
+    path = tmp_path / "vae.msgpack"
+    save_model(path, params, TINY, TINY_PATCH, {"note": "x"})
+    loaded, vae_config, patch_config, meta = load_model(path)
+    assert vae_config == TINY and patch_config == TINY_PATCH and meta["note"] == "x"
+    x = jax.random.uniform(jax.random.key(2), (2, 16, 16, 7))
+    np.testing.assert_array_equal(encode(loaded, x, TINY), encode(params, x, TINY))
+
+    corrupt = tmp_path / "corrupt.msgpack"
+    corrupt.write_bytes(path.read_bytes()[: len(path.read_bytes()) // 2])
+    with pytest.raises(checkpoint.CheckpointError, match="corrupt"):
+        load_model(corrupt)
+    with pytest.raises(checkpoint.CheckpointError, match="does not exist"):
+        load_model(tmp_path / "missing.msgpack")
+    _, other = init_vae(VAEConfig(patch_size=16, widths=(8, 16), hidden=64, latent_dim=4))
+    with pytest.raises(checkpoint.CheckpointError, match="shape"):
+        checkpoint.load(path, "lgps_jax.vae", other)
+    with pytest.raises(checkpoint.CheckpointError, match="holds a"):
+        checkpoint.load(path, "lgps_jax.vae_train_state", params)
+
+
+def test_crash_mid_write_keeps_last_good_checkpoint(tmp_path, monkeypatch):
+    path = tmp_path / "ck.msgpack"
+    checkpoint.save(path, "k", {"a": np.arange(3)}, {"v": 1})
+
+    def crash(*_):
+        raise OSError("disk died")
+
+    monkeypatch.setattr(os, "replace", crash)
+    with pytest.raises(OSError, match="disk died"):
+        checkpoint.save(path, "k", {"a": np.arange(3) + 10}, {"v": 2})
+    monkeypatch.undo()
+    tree, meta = checkpoint.load(path, "k", {"a": np.zeros(3, int)})
+    assert meta == {"v": 1} and tree["a"].tolist() == [0, 1, 2]
+    assert [p.name for p in tmp_path.iterdir()] == ["ck.msgpack"]  # no temporary file left behind
