@@ -14,15 +14,22 @@ CORNELL_ROOT = SHARED / "data" / "cornell"
 MENAGERIE_ROOT = SHARED / "menagerie"
 
 
+def _missing(reason: str):
+    # CI sets LGPS_REQUIRE_SHARED=1: there, missing shared data is a failure, never a skip.
+    if os.environ.get("LGPS_REQUIRE_SHARED") == "1":
+        pytest.fail(reason)
+    pytest.skip(reason)
+
+
 @pytest.fixture(scope="session")
 def cornell_root() -> Path:
     if not (CORNELL_ROOT / "01").is_dir():
-        pytest.skip(f"Cornell data not found at {CORNELL_ROOT} (set LGPS_SHARED to the folder holding data/cornell)")
+        _missing(f"Cornell data not found at {CORNELL_ROOT} (set LGPS_SHARED to the folder holding data/cornell)")
     return CORNELL_ROOT
 
 
 @pytest.fixture(scope="session")
 def menagerie_root() -> Path:
     if not (MENAGERIE_ROOT / "franka_emika_panda").is_dir():
-        pytest.skip(f"MuJoCo Menagerie not found at {MENAGERIE_ROOT} (set LGPS_SHARED)")
+        _missing(f"MuJoCo Menagerie not found at {MENAGERIE_ROOT} (set LGPS_SHARED)")
     return MENAGERIE_ROOT

@@ -1,0 +1,285 @@
+"""Online "correct me only when I am wrong" learning: warm-started GP updates over a stream of scenes.
+
+A session walks a stream of scenes. On each the model picks its best candidate; the simulated expert
+accepts it when it matches one of the scene's positive labels (the rectangle metric). When it does
+not, the chosen grasp becomes a negative label and one of the scene's positives (drawn at random:
+Cornell's positives are unranked) a positive label. With ``OnlineConfig.active`` the model also asks
+about one more candidate per scene, the one of largest BALD, and the expert labels it by the same
+metric. Then the classifier is *refit warm*: the optimisation continues from the previous
+parameters for ``refit_steps`` Adam steps, and the test score is measured. The whole session is one
+``jax.lax.scan`` inside ``jax.jit`` (``jax.vmap`` over replicates), working on precomputed codes.
+
+Warm start without a rebuild: label ``i`` always owns inducing slot ``i`` (``capacity <=
+num_inducing``; empty slots parked far away as in ``lgps_jax.gp``), so the model stays the exact GP
+on its labels. Because new labels take slots after the old ones, the Cholesky factor of the old
+slots' ``K_zz`` block is unchanged and the whitened ``q(v)`` of the old slots still means the same
+``q(u)``; the new slots start at the prior, i.e. the previous posterior extended by the prior's
+conditional. ``tests/test_online.py`` checks that the warm update equals a refit from scratch.
+
+Acquisition: BALD (Houlsby et al. 2011), the mutual information between the label and the latent
+function, in its closed form for a probit likelihood. Predictive entropy is largest wherever the
+probability is near 1/2, also where the GP is *confident* that the answer is a coin flip (Cornell
+labels near-identical grasps both ways); BALD subtracts that expected aleatoric entropy and asks
+only where a label would change the model.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from functools import partial
+
+import equinox as eqx
+import gpjax as gpx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from lgps_jax import gp
+from lgps_jax.geometry import DEFAULT_HEIGHT
+from lgps_jax.metrics import rectangle_match
+from lgps_jax.select import choose
+from lgps_jax.sweep import SweepProblem
+
+# Inducing slots without a label: as in lgps_jax.gp, far enough for the kernel to be exactly 0.
+_FAR = 1e4
+# sqrt(pi ln 2 / 2): the Gaussian approximation of the binary entropy of a probit (Houlsby et al.).
+_BALD_C = float(np.sqrt(np.pi * np.log(2.0) / 2.0))
+
+
+@dataclasses.dataclass(frozen=True)
+class OnlineConfig:
+    """An online session (hashable: static under jit).
+
+    Attributes:
+      gp: the classifier; ``gp.num_inducing`` must be at least the label capacity.
+      refit_steps: Adam steps of each warm-started update.
+      active: also ask about the most uncertain (BALD) candidate of each scene.
+    """
+
+    gp: gp.GPConfig = gp.GPConfig()
+    refit_steps: int = 60
+    active: bool = False
+
+
+def _inducing(codes, labels_mask, num_inducing: int):
+    """Inducing inputs ``(M, D)``: label ``i`` in slot ``i``, padding and empty slots parked far away."""
+    n, d = codes.shape
+    if n > num_inducing:
+        raise ValueError(f"online: {n} label slots for {num_inducing} inducing points; expected capacity <= "
+                         "GPConfig.num_inducing (the online model is the exact GP on its labels)")
+    far = _FAR * (1.0 + jnp.arange(num_inducing, dtype=codes.dtype))[:, None] * jnp.ones((1, d), codes.dtype)
+    return far.at[:n].set(jnp.where(labels_mask[:, None], codes, far[:n]))
+
+
+def prior_model(codes, labels_mask, config: gp.GPConfig = gp.GPConfig()) -> gp.PreferenceGP:
+    """The untrained classifier a from-scratch fit starts from: slot ``i`` = label ``i``, kernel from
+    ``gp.heuristic_kernel`` of the masked-in codes ``(N, D)``, ``q(v)`` at the prior."""
+    codes = jnp.asarray(codes, jnp.float32)
+    labels_mask = jnp.asarray(labels_mask, bool)
+    prior = gpx.gps.Prior(mean_function=gpx.mean_functions.Zero(),
+                          kernel=gp.heuristic_kernel(codes, labels_mask, config), jitter=config.jitter)
+    q = gpx.variational_families.WhitenedVariationalGaussian(
+        model=prior * gpx.likelihoods.Bernoulli(),
+        inducing_inputs=_inducing(codes, labels_mask, config.num_inducing))
+    return gp.PreferenceGP(q=q)
+
+
+@partial(jax.jit, static_argnames=("config", "steps"))
+def refit(model: gp.PreferenceGP, codes, labels, labels_mask, config: gp.GPConfig = gp.GPConfig(),
+          steps: int = 60) -> gp.PreferenceGP:
+    """Continues fitting ``model`` on padded labels for ``steps`` Adam steps (a fresh Adam state).
+
+    Args:
+      model: the previous classifier (from :func:`prior_model` or an earlier :func:`refit`), on the
+        same slot layout: label ``i`` of ``codes (N, D)`` is slot ``i``.
+      labels: ``(N,)`` 1 positive / 0 negative; ``labels_mask (N,)`` False on empty slots.
+
+    A fit from scratch is ``refit(prior_model(codes, mask, config), codes, labels, mask, config, config.steps)``.
+    """
+    codes = jnp.asarray(codes, jnp.float32)
+    labels = jnp.asarray(labels, jnp.float32)
+    labels_mask = jnp.asarray(labels_mask, bool)
+    q0 = eqx.tree_at(lambda q: q.inducing_inputs.value, model.q, _inducing(codes, labels_mask, config.num_inducing))
+    params, static = eqx.partition(q0, eqx.is_inexact_array)
+    optimizer = optax.adam(config.learning_rate)
+
+    def loss(p):
+        return gp.negative_elbo(eqx.combine(p, static), codes, labels, labels_mask)
+
+    def step(carry, _):
+        p, state = carry
+        grads = jax.grad(loss)(p)
+        # Inducing inputs are the labels themselves (exact GP); with no label the prior stays as it is.
+        grads = eqx.tree_at(lambda q: q.inducing_inputs.value, grads, replace_fn=jnp.zeros_like)
+        grads = jax.tree.map(lambda g: jnp.where(labels_mask.any(), g, 0.0), grads)
+        updates, state = optimizer.update(grads, state, p)
+        return (optax.apply_updates(p, updates), state), None
+
+    (params, _), _ = jax.lax.scan(step, (params, optimizer.init(params)), None, length=steps)
+    return gp.PreferenceGP(q=eqx.combine(params, static))
+
+
+def bald(latent_mean, latent_variance):
+    """BALD ``(M,)`` of a probit GP classifier from its latent moments ``(M,)`` (nats, >= 0)."""
+    def entropy(p):
+        p = jnp.clip(p, 1e-7, 1 - 1e-7)
+        return -p * jnp.log(p) - (1 - p) * jnp.log1p(-p)
+
+    prob = jax.scipy.stats.norm.cdf(latent_mean / jnp.sqrt(1.0 + latent_variance))
+    c2 = _BALD_C**2
+    expected = _BALD_C / jnp.sqrt(latent_variance + c2) * jnp.exp(-latent_mean**2 / (2 * (latent_variance + c2)))
+    return jnp.maximum(entropy(prob) - np.log(2.0) * expected, 0.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class OnlineProblem:
+    """Every scene's precomputed arrays (S scenes, C candidates, K positives, D latent dims).
+
+    Attributes:
+      cand_codes, cand_poses, cand_mask: ``(S, C, D)``, ``(S, C, 3)``, ``(S, C)``.
+      positives, positives_mask: ``(S, K, 5)``, ``(S, K)`` the expert's positive labels.
+      positive_codes: ``(S, K, D)`` their codes (what a correction adds).
+    """
+
+    cand_codes: np.ndarray
+    cand_poses: np.ndarray
+    cand_mask: np.ndarray
+    positives: np.ndarray
+    positives_mask: np.ndarray
+    positive_codes: np.ndarray
+
+    @classmethod
+    def from_sweep(cls, problem: SweepProblem) -> "OnlineProblem":
+        """The same scenes as an offline sweep's problem (its label codes hold the positives' codes)."""
+        s, k = problem.positives_mask.shape
+        codes = np.zeros((s, k, problem.label_codes.shape[1]), np.float32)
+        for i in range(s):
+            # label_pool lists each scene's positives first, in Scene.positives order.
+            rows = np.nonzero((problem.label_scene == i) & (problem.label_y > 0.5))[0]
+            if len(rows) != problem.positives_mask[i].sum():
+                raise ValueError(f"OnlineProblem.from_sweep: scene {i} has {problem.positives_mask[i].sum()} "
+                                 f"positives but {len(rows)} positive label codes")
+            codes[i, : len(rows)] = problem.label_codes[rows]
+        return cls(cand_codes=problem.cand_codes, cand_poses=problem.cand_poses, cand_mask=problem.cand_mask,
+                   positives=problem.positives, positives_mask=problem.positives_mask, positive_codes=codes)
+
+
+@dataclasses.dataclass(frozen=True)
+class SessionTrace:
+    """What a session recorded: index 0 is before any label, index ``t + 1`` after stream scene ``t``.
+
+    Attributes (leading ``(R,)`` when several replicates ran):
+      n_labels: ``(S + 1,)`` labels the expert gave so far (corrections count 2, a query 1).
+      corrections: ``(S + 1,)`` wrong selections corrected so far.
+      test_score: ``(S + 1,)`` fraction of the test scenes the current model gets right.
+      accepted: ``(S,)`` whether the selection on each stream scene was right.
+    """
+
+    n_labels: np.ndarray
+    corrections: np.ndarray
+    test_score: np.ndarray
+    accepted: np.ndarray
+
+
+def _arrays(problem: OnlineProblem) -> dict:
+    return {f.name: jnp.asarray(getattr(problem, f.name)) for f in dataclasses.fields(OnlineProblem)}
+
+
+def _openings(classifier, codes, labels, openings, mask, config: gp.GPConfig):
+    return gp.fit_opening(codes, openings, mask & (labels > 0.5), classifier.q.model.prior.kernel, config)
+
+
+def _test_score(classifier, opening, p, tests, key):
+    """Fraction of the test scenes ``tests (T,)`` whose chosen grasp matches a positive."""
+    t, c, d = tests.shape[0], p["cand_codes"].shape[1], p["cand_codes"].shape[2]
+    codes = p["cand_codes"][tests].reshape(t * c, d)
+    scores = gp.predict(classifier, codes)[0].reshape(t, c)
+    widths = gp.predict_opening(opening, codes).reshape(t, c)
+    choice = jax.vmap(choose)(scores, p["cand_mask"][tests], jax.random.split(key, t))
+    rows = jnp.arange(t)
+    grasps = jnp.concatenate([p["cand_poses"][tests][rows, choice], widths[rows, choice][:, None],
+                              jnp.full((t, 1), DEFAULT_HEIGHT)], axis=1)
+    return jnp.mean(jax.vmap(rectangle_match)(grasps, p["positives"][tests], p["positives_mask"][tests]))
+
+
+def _session(p, stream, tests, key, config: OnlineConfig):
+    """One session over ``stream (S,)`` scene indices (-1 = skip), scored on ``tests (T,)``."""
+    cap = 3 * stream.shape[0]  # at most a correction (2) and a query (1) per scene
+    d = p["cand_codes"].shape[-1]
+    gcfg = config.gp
+    buf = {"codes": jnp.zeros((cap, d)), "y": jnp.zeros(cap), "open": jnp.zeros(cap), "mask": jnp.zeros(cap, bool)}
+    model = prior_model(buf["codes"], buf["mask"], gcfg)
+    opening = _openings(model, buf["codes"], buf["y"], buf["open"], buf["mask"], gcfg)
+    key, k0 = jax.random.split(key)
+    score0 = _test_score(model, opening, p, tests, k0)
+
+    def push(buf, count, add, code, y, width):
+        i = jnp.where(add, count, cap)  # index cap is out of bounds: the scatter drops the write
+        return ({"codes": buf["codes"].at[i].set(code, mode="drop"), "y": buf["y"].at[i].set(y, mode="drop"),
+                 "open": buf["open"].at[i].set(width, mode="drop"), "mask": buf["mask"].at[i].set(True, mode="drop")},
+                count + add.astype(count.dtype))
+
+    def step(carry, inputs):
+        model, opening, buf, count, corrections = carry
+        scene, k = inputs
+        k_choose, k_pos, k_test = jax.random.split(k, 3)
+        live = scene >= 0
+        s = jnp.maximum(scene, 0)
+        valid = p["cand_mask"][s]
+        live = live & valid.any()
+        codes = p["cand_codes"][s]
+        prob, mean, var = gp.predict(model, codes)
+        widths = gp.predict_opening(opening, codes)
+        grasps = jnp.concatenate([p["cand_poses"][s], widths[:, None], jnp.full((codes.shape[0], 1), DEFAULT_HEIGHT)], 1)
+        right = jax.vmap(rectangle_match, in_axes=(0, None, None))(grasps, p["positives"][s], p["positives_mask"][s])
+        index = choose(prob, valid, k_choose)
+        wrong = live & ~right[index]
+        buf, count = push(buf, count, wrong, codes[index], 0.0, widths[index])
+        has_pos = p["positives_mask"][s].any()
+        pos = jax.random.categorical(k_pos, jnp.where(p["positives_mask"][s], 0.0, -jnp.inf))
+        buf, count = push(buf, count, wrong & has_pos, p["positive_codes"][s, pos], 1.0, p["positives"][s, pos, 3])
+        if config.active:
+            ask_valid = valid & (jnp.arange(codes.shape[0]) != index)
+            ask = jnp.argmax(jnp.where(ask_valid, bald(mean, var), -jnp.inf))
+            buf, count = push(buf, count, live & ask_valid.any(), codes[ask], right[ask].astype(jnp.float32), widths[ask])
+        model = refit(model, buf["codes"], buf["y"], buf["mask"], gcfg, config.refit_steps)
+        opening = _openings(model, buf["codes"], buf["y"], buf["open"], buf["mask"], gcfg)
+        corrections = corrections + wrong.astype(corrections.dtype)
+        score = _test_score(model, opening, p, tests, k_test)
+        return (model, opening, buf, count, corrections), (count, corrections, score, live & ~wrong)
+
+    init = (model, opening, buf, jnp.asarray(0), jnp.asarray(0))
+    _, (counts, corrections, scores, accepted) = jax.lax.scan(
+        step, init, (stream, jax.random.split(key, stream.shape[0])))
+    zero = jnp.zeros((1,), counts.dtype)
+    return (jnp.concatenate([zero, counts]), jnp.concatenate([zero, corrections]),
+            jnp.concatenate([score0[None], scores]), accepted)
+
+
+@partial(jax.jit, static_argnames="config")
+def _sessions(arrays, streams, tests, keys, config: OnlineConfig):
+    return jax.vmap(partial(_session, arrays, config=config))(streams, tests, keys)
+
+
+def run_sessions(problem: OnlineProblem, streams, tests, config: OnlineConfig = OnlineConfig(),
+                 seed: int = 0) -> SessionTrace:
+    """Runs R sessions at once (one compiled, vmapped call).
+
+    Args:
+      streams: ``(R, S)`` scene indices in the order the expert sees them (-1 pads a shorter stream).
+      tests: ``(R, T)`` each replicate's test scenes (never in its stream).
+    """
+    streams, tests = np.asarray(streams, np.int32), np.asarray(tests, np.int32)
+    if streams.ndim != 2 or tests.ndim != 2 or len(streams) != len(tests):
+        raise ValueError(f"run_sessions: streams {streams.shape} and tests {tests.shape}; expected (R, S) and (R, T)")
+    n = problem.cand_codes.shape[0]
+    for name, a in (("streams", streams), ("tests", tests)):
+        if a.size and (a.max() >= n or a.min() < (-1 if name == "streams" else 0)):
+            raise ValueError(f"run_sessions: {name} hold scene index {a.min()}..{a.max()}; expected 0..{n - 1}")
+    if 3 * streams.shape[1] > config.gp.num_inducing:
+        raise ValueError(f"run_sessions: a stream of {streams.shape[1]} scenes needs {3 * streams.shape[1]} label "
+                         f"slots but GPConfig.num_inducing = {config.gp.num_inducing}; raise it")
+    keys = jax.random.split(jax.random.key(seed), len(streams))
+    out = _sessions(_arrays(problem), jnp.asarray(streams), jnp.asarray(tests), keys, config)
+    return SessionTrace(*(np.asarray(x) for x in out))

@@ -1,0 +1,134 @@
+"""Online learning: warm-started refits, BALD, and whole correction sessions on a toy stream."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from lgps_jax import gp, online
+
+CONFIG = gp.GPConfig(num_inducing=32, steps=300)
+
+
+def _toy(n=32, d=4, seed=0):
+    x = jax.random.normal(jax.random.key(seed), (n, d))
+    return x, (x[:, 0] > 0).astype(jnp.float32)
+
+
+def _scratch(x, y, mask, steps):
+    return online.refit(online.prior_model(x, mask, CONFIG), x, y, mask, CONFIG, steps)
+
+
+def test_warm_update_equals_refit_from_scratch():
+    x, y = _toy()
+    xt = jax.random.normal(jax.random.key(1), (200, 4))
+    first, grown = jnp.arange(32) < 20, jnp.arange(32) < 30
+    previous = _scratch(x, y, first, 300)
+    reference = _scratch(x, y, grown, 2000)
+
+    def error(model):
+        return float(jnp.max(jnp.abs(gp.predict(model, xt)[0] - gp.predict(reference, xt)[0])))
+
+    warm = online.refit(previous, x, y, grown, CONFIG, 300)
+    assert error(warm) < 0.05
+    # The library's own fit (random slot order) lands on the same posterior.
+    assert error(gp.fit(x, y, grown, jax.random.key(0), gp.GPConfig(num_inducing=32, steps=2000))) < 0.05
+    # Warm starting is the point: at equal (few) steps it is far closer than a cold start.
+    assert error(online.refit(previous, x, y, grown, CONFIG, 100)) < 0.5 * error(_scratch(x, y, grown, 100))
+
+
+def test_new_slots_start_at_the_previous_posterior():
+    # Zero steps on the grown label set: old labels' predictions are exactly the previous model's.
+    x, y = _toy()
+    first, grown = jnp.arange(32) < 20, jnp.arange(32) < 30
+    previous = _scratch(x, y, first, 200)
+    extended = online.refit(previous, x, y, grown, CONFIG, 0)
+    np.testing.assert_allclose(gp.predict(extended, x[:20])[1], gp.predict(previous, x[:20])[1], atol=1e-4)
+    np.testing.assert_allclose(gp.predict(extended, x[:20])[2], gp.predict(previous, x[:20])[2], rtol=1e-3, atol=1e-5)
+
+
+def test_no_labels_keeps_the_prior_and_capacity_is_checked():
+    x, y = _toy()
+    none = jnp.zeros(32, bool)
+    prior = online.prior_model(x, none, CONFIG)
+    after = online.refit(prior, x, y, none, CONFIG, 20)
+    prob, mean, var = gp.predict(after, x)
+    np.testing.assert_allclose(prob, 0.5, atol=1e-6)
+    np.testing.assert_allclose(var, CONFIG.variance, rtol=1e-4)
+    with pytest.raises(ValueError, match="capacity <= GPConfig.num_inducing"):
+        online.prior_model(jnp.zeros((40, 4)), jnp.ones(40, bool), CONFIG)
+
+
+def test_bald_matches_monte_carlo_mutual_information():
+    f = jax.random.normal(jax.random.key(2), (200_000,))
+
+    def entropy(p):
+        p = jnp.clip(p, 1e-9, 1 - 1e-9)
+        return -p * jnp.log(p) - (1 - p) * jnp.log1p(-p)
+
+    for m, v in [(0.0, 1.0), (1.0, 0.5), (0.0, 4.0), (-1.5, 2.0)]:
+        p = jax.scipy.stats.norm.cdf(m + np.sqrt(v) * f)
+        mc = entropy(jnp.mean(p)) - jnp.mean(entropy(p))
+        assert float(online.bald(jnp.asarray(m), jnp.asarray(v))) == pytest.approx(float(mc), abs=0.01)
+    # No latent uncertainty, no information, however close to 1/2 the probability is.
+    assert float(online.bald(jnp.asarray(0.0), jnp.asarray(1e-8))) < 1e-4
+    grid = online.bald(jnp.zeros(4), jnp.asarray([0.1, 0.5, 1.0, 3.0]))
+    assert bool(jnp.all(jnp.diff(grid) > 0))
+
+
+def _toy_problem(s=24, c=10, d=3, seed=0):
+    """Scenes whose good candidates are those with code[0] > 0.3; candidates sit 50 px apart."""
+    rng = np.random.default_rng(seed)
+    codes = rng.normal(size=(s, c, d)).astype(np.float32)
+    good = codes[..., 0] > 0.3
+    poses = np.zeros((s, c, 3), np.float32)
+    poses[..., 0], poses[..., 1] = 40 + 50 * np.arange(c), 100
+    k = good.sum(1).max()
+    positives, pmask = np.zeros((s, k, 5), np.float32), np.zeros((s, k), bool)
+    pcodes = np.zeros((s, k, d), np.float32)
+    for i in range(s):
+        j = np.nonzero(good[i])[0]
+        positives[i, : len(j)] = np.c_[poses[i, j], np.full(len(j), 40.0), np.full(len(j), 38.0)]
+        pmask[i, : len(j)], pcodes[i, : len(j)] = True, codes[i, j]
+    cmask = np.ones((s, c), bool)
+    cmask[-1, 5:] = False  # a scene with fewer candidates (padding)
+    return online.OnlineProblem(codes, poses, cmask, positives, pmask, pcodes), good
+
+
+@pytest.mark.parametrize("active", [False, True])
+def test_sessions_learn_from_corrections(active):
+    problem, good = _toy_problem()
+    streams = np.stack([np.random.default_rng(r).permutation(np.arange(8, 24)) for r in range(3)])
+    streams = np.concatenate([streams, np.full((3, 2), -1)], axis=1)  # padding steps change nothing
+    tests = np.tile(np.arange(8), (3, 1))
+    config = online.OnlineConfig(gp=gp.GPConfig(num_inducing=64), refit_steps=60, active=active)
+    trace = online.run_sessions(problem, streams, tests, config, seed=0)
+    s = streams.shape[1]
+    assert trace.n_labels.shape == trace.corrections.shape == trace.test_score.shape == (3, s + 1)
+    assert trace.accepted.shape == (3, s)
+    assert np.all(np.diff(trace.n_labels, axis=1) >= 0) and np.all(trace.n_labels[:, 0] == 0)
+    wrong = np.diff(trace.corrections, axis=1)
+    live = streams >= 0
+    np.testing.assert_array_equal(wrong + trace.accepted, live.astype(int))
+    # A correction is the wrong grasp (negative) + one positive when the scene has any; a query is one more.
+    has_positive = np.concatenate([good.any(1), [False]])[streams]
+    expected = wrong * (1 + has_positive) + (live if active else 0)
+    np.testing.assert_array_equal(np.diff(trace.n_labels, axis=1), expected)
+    np.testing.assert_array_equal(trace.test_score[:, -1], trace.test_score[:, -3])  # the two padding steps
+    # Learning: from chance (~35% of candidates are good) to most test scenes right.
+    assert trace.test_score[:, 0].mean() < 0.6
+    assert trace.test_score[:, -1].mean() >= 0.75
+    assert trace.accepted[:, s // 2:].mean() > trace.accepted[:, : s // 2].mean() - 0.05
+
+
+def test_run_sessions_rejects_bad_input():
+    problem, _ = _toy_problem()
+    config = online.OnlineConfig(gp=gp.GPConfig(num_inducing=16))
+    with pytest.raises(ValueError, match="needs 30 label slots"):
+        online.run_sessions(problem, np.zeros((1, 10)), np.zeros((1, 3)), config)
+    with pytest.raises(ValueError, match="streams hold scene index"):
+        online.run_sessions(problem, np.full((1, 2), 99), np.zeros((1, 3)), config)
+    with pytest.raises(ValueError, match=r"expected \(R, S\) and \(R, T\)"):
+        online.run_sessions(problem, np.zeros(4), np.zeros((1, 3)), config)
