@@ -1,6 +1,6 @@
 """The paper's hammer test in simulation: two labels from the expert's rule, 21 new views, physics.
 
-    python -m experiments.hammer [--vae PATH | --tiny] [--views 21] [--backend auto|c|mjx]
+    MENAGERIE_ROOT=../shared/menagerie python -m experiments.hammer [--vae PATH | --tiny] [--views 21] [--backend auto|c|mjx]
 
 One view of the hammer; the rule's positive nearest the head (its jaws clear of the head) and its
 negative farthest from it (the handle's far end) are the only labels. On 21 new drops of the same
@@ -40,9 +40,12 @@ def main(argv=None) -> dict:
     ap.add_argument("--tiny", action="store_true", help="untrained 16-px encoder instead of a trained VAE")
     ap.add_argument("--views", type=int, default=21)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--gp-steps", type=int, default=gp.GPConfig.steps,
+                    help="Adam steps of the GP fit (1: keep the heuristic kernel, no hyperparameter fit)")
     ap.add_argument("--backend", choices=("auto", "c", "mjx"), default="auto")
     ap.add_argument("--out", type=Path, default=REPO / "experiments" / "results")
     ap.add_argument("--tag", default="hammer")
+    ap.add_argument("--menagerie-root", type=Path, default=None, help="else MENAGERIE_ROOT")
     args = ap.parse_args(argv)
 
     if args.tiny:
@@ -52,9 +55,9 @@ def main(argv=None) -> dict:
         if not Path(path).exists():
             raise SystemExit(f"{path}: no trained VAE there; pass --vae PATH or --tiny")
         encoder, vae = load_encoder(path), str(path)
-    config = DemoConfig(views=args.views, seed=args.seed)
+    config = DemoConfig(views=args.views, seed=args.seed, gp=gp.GPConfig(steps=args.gp_steps))
     backend = auto_backend() if args.backend == "auto" else args.backend
-    trial = run_trial(encoder, config, METHODS, backend, progress=lambda xs: tqdm.tqdm(xs, desc="views"))
+    trial = run_trial(encoder, config, METHODS, backend, args.menagerie_root, progress=lambda xs: tqdm.tqdm(xs, desc="views"))
     print(table(trial, METHODS))
     counts = summary(trial, METHODS)
     names = trial.scene.obj.part_names

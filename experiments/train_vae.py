@@ -69,11 +69,16 @@ def main(argv=None):
     ap.add_argument("--beta", type=float, default=VAEConfig.beta)
     ap.add_argument("--fresh", action="store_true", help="ignore an existing training checkpoint")
     ap.add_argument("--tiny", action="store_true", help="small model, 3 scenes, 1 epoch (smoke test)")
+    ap.add_argument("--cpu-size", action="store_true",
+                    help="a VAE sized for CPU training: 64x64 patches sampled at scale 2 (the same 128 px window)")
     args = ap.parse_args(argv)
 
     scenes = load_scenes(args.root, args.pack)
     vae_config, train_config = VAEConfig(beta=args.beta), TrainConfig(max_epochs=args.epochs, max_seconds=60 * args.max_minutes)
     patch_config = PatchConfig()
+    if args.cpu_size:
+        vae_config = VAEConfig(patch_size=64, widths=(16, 32, 64, 128), hidden=128, beta=args.beta)
+        patch_config = PatchConfig(size=64, scale=2.0)
     if args.tiny:
         scenes = scenes[:3]
         args.checkpoint = str(Path(args.checkpoint).with_name("vae_train_state_tiny.msgpack"))

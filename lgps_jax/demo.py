@@ -49,7 +49,7 @@ ASSETS = Path(__file__).resolve().parent / "assets"
 SIM_VAE = ASSETS / "vae_sim.msgpack"
 METHODS = ("LGPS", "random", "first")
 
-# The Cornell-tuned generator segments the simulated renders as they are (mean IoU 0.92 against
+# The Cornell-tuned generator segments the simulated renders as they are (mean IoU 0.91 against
 # the part masks over the 91-scene dataset, experiments/sim_sweep.py), so the sim uses its defaults.
 SIM_CANDIDATES = CandidateConfig()
 
@@ -213,9 +213,10 @@ def allowed(obj, part_index: np.ndarray) -> np.ndarray:
 
 def make_executor(scene: SimScene, batch: int, plan_config: PlanConfig, outcome_config: OutcomeConfig,
                   backend: str):
-    """``run(data0, grasps (batch, 5), depth (H, W)) -> (Outcome, controls (batch, T, nu))`` on one back end.
+    """``run(scene, data0, grasps (batch, 5), depth (H, W)) -> (Outcome, controls (batch, T, nu))``.
 
-    The grasp height is ``lgps_jax.select.grasp_height`` (nearest surface under the opening) for
+    Planning compiles once for ``scene``'s arm and serves every scene with the same robot (other
+    objects); the MJX back end is built for ``scene``'s model and runs only that one. The grasp height is ``lgps_jax.select.grasp_height`` (nearest surface under the opening) for
     every method alike; NaN grasps (no candidate) are replaced by a grasp beside the object, a sure miss.
     """
     if backend not in ("c", "mjx"):
@@ -225,15 +226,17 @@ def make_executor(scene: SimScene, batch: int, plan_config: PlanConfig, outcome_
     heights = jax.jit(jax.vmap(grasp_height, in_axes=(None, 0)))
     mjx_run = make_rollout_mjx(scene.model) if backend == "mjx" else None
 
-    def run(data0, grasps, depth):
+    def run(on: SimScene, data0, grasps, depth):
+        if backend == "mjx" and on is not scene:
+            raise ValueError(f"the MJX executor was built for {scene.obj.name!r}; got a scene of {on.obj.name!r}")
         grasps = np.asarray(grasps, np.float32).reshape(batch, 5)
         # a corner of the image is the table, away from the object (the drop keeps it central)
         grasps = np.where(np.isfinite(grasps).all(axis=1, keepdims=True), grasps, [[20.0, 20.0, 0.0, 40.0, 20.0]])
         z = heights(jnp.asarray(depth, jnp.float32), jnp.asarray(grasps))
-        controls = np.asarray(plan(image_to_world(scene.camera, grasps, z)))
+        controls = np.asarray(plan(image_to_world(on.camera, grasps, z)))
         if backend == "c":
-            return execute_c(scene, planner, data0, controls, outcome_config), controls
-        return execute_mjx(mjx_run, scene, planner, data0, controls, outcome_config), controls
+            return execute_c(on, planner, data0, controls, outcome_config), controls
+        return execute_mjx(mjx_run, on, planner, data0, controls, outcome_config), controls
 
     return run
 
@@ -278,7 +281,7 @@ def run_trial(encoder: Encoder, config: DemoConfig = DemoConfig(), methods=("LGP
         grasps, n = choose(model, view, config, methods, seed=k)
         seconds["select"] += time.perf_counter() - t
         t = time.perf_counter()
-        outcome, _ = execute(rest_data(scene, view), np.stack([grasps[m] for m in methods]), view.frame.depth)
+        outcome, _ = execute(scene, rest_data(scene, view), np.stack([grasps[m] for m in methods]), view.frame.depth)
         outcome = jax.tree.map(np.asarray, outcome)
         seconds["physics"] += time.perf_counter() - t
         part = {m: int(p) for m, p in zip(methods, parts_at(view.frame.parts, np.stack([grasps[m][:2] for m in methods]),
@@ -466,7 +469,7 @@ def main(argv=None) -> dict:
     if args.video:
         first = trial.results[0]
         execute = make_executor(trial.scene, 1, config.plan, config.outcome, "c")
-        _, controls = execute(rest_data(trial.scene, first.view), first.grasps["LGPS"][None], first.view.frame.depth)
+        _, controls = execute(trial.scene, rest_data(trial.scene, first.view), first.grasps["LGPS"][None], first.view.frame.depth)
         result["video_frames"] = write_video(trial.scene, rest_data(trial.scene, first.view), controls[0],
                                              out / "demo.mp4")
     (out / "demo.json").write_text(json.dumps(result, indent=1))

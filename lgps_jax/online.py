@@ -5,8 +5,8 @@ accepts it when it matches one of the scene's positive labels (the rectangle met
 not, the chosen grasp becomes a negative label and one of the scene's positives (drawn at random:
 Cornell's positives are unranked) a positive label. With ``OnlineConfig.active`` the model also asks
 about one more candidate per scene, the one of largest BALD, and the expert labels it by the same
-metric. Then the classifier is *refit warm*: the optimisation continues from the previous
-parameters for ``refit_steps`` Adam steps, and the test score is measured. The whole session is one
+metric. Whenever labels were added the classifier is *refit warm* (the optimisation continues from
+the previous parameters for ``refit_steps`` Adam steps) and the test score is measured. The whole session is one
 ``jax.lax.scan`` inside ``jax.jit`` (``jax.vmap`` over replicates), working on precomputed codes.
 
 Warm start without a rebuild: label ``i`` always owns inducing slot ``i`` (``capacity <=
@@ -85,7 +85,7 @@ def prior_model(codes, labels_mask, config: gp.GPConfig = gp.GPConfig()) -> gp.P
     return gp.PreferenceGP(q=q)
 
 
-@partial(jax.jit, static_argnames=("config", "steps"))
+@partial(jax.jit, static_argnames="config")
 def refit(model: gp.PreferenceGP, codes, labels, labels_mask, config: gp.GPConfig = gp.GPConfig(),
           steps: int = 60) -> gp.PreferenceGP:
     """Continues fitting ``model`` on padded labels for ``steps`` Adam steps (a fresh Adam state).
@@ -107,16 +107,17 @@ def refit(model: gp.PreferenceGP, codes, labels, labels_mask, config: gp.GPConfi
     def loss(p):
         return gp.negative_elbo(eqx.combine(p, static), codes, labels, labels_mask)
 
-    def step(carry, _):
+    def step(_, carry):
         p, state = carry
         grads = jax.grad(loss)(p)
         # Inducing inputs are the labels themselves (exact GP); with no label the prior stays as it is.
         grads = eqx.tree_at(lambda q: q.inducing_inputs.value, grads, replace_fn=jnp.zeros_like)
         grads = jax.tree.map(lambda g: jnp.where(labels_mask.any(), g, 0.0), grads)
         updates, state = optimizer.update(grads, state, p)
-        return (optax.apply_updates(p, updates), state), None
+        return optax.apply_updates(p, updates), state
 
-    (params, _), _ = jax.lax.scan(step, (params, optimizer.init(params)), None, length=steps)
+    # A traced trip count: one compiled refit serves every number of steps.
+    params, _ = jax.lax.fori_loop(0, steps, step, (params, optimizer.init(params)))
     return gp.PreferenceGP(q=eqx.combine(params, static))
 
 
@@ -174,12 +175,16 @@ class SessionTrace:
       corrections: ``(S + 1,)`` wrong selections corrected so far.
       test_score: ``(S + 1,)`` fraction of the test scenes the current model gets right.
       accepted: ``(S,)`` whether the selection on each stream scene was right.
+      label_codes, label_y, label_mask: ``(3S, D)``, ``(3S,)``, ``(3S,)`` the labels given, in order.
     """
 
     n_labels: np.ndarray
     corrections: np.ndarray
     test_score: np.ndarray
     accepted: np.ndarray
+    label_codes: np.ndarray
+    label_y: np.ndarray
+    label_mask: np.ndarray
 
 
 def _arrays(problem: OnlineProblem) -> dict:
@@ -221,13 +226,12 @@ def _session(p, stream, tests, key, config: OnlineConfig):
                 count + add.astype(count.dtype))
 
     def step(carry, inputs):
-        model, opening, buf, count, corrections = carry
+        model, opening, score, buf, count, corrections = carry
         scene, k = inputs
         k_choose, k_pos, k_test = jax.random.split(k, 3)
-        live = scene >= 0
         s = jnp.maximum(scene, 0)
         valid = p["cand_mask"][s]
-        live = live & valid.any()
+        live = (scene >= 0) & valid.any()
         codes = p["cand_codes"][s]
         prob, mean, var = gp.predict(model, codes)
         widths = gp.predict_opening(opening, codes)
@@ -235,26 +239,32 @@ def _session(p, stream, tests, key, config: OnlineConfig):
         right = jax.vmap(rectangle_match, in_axes=(0, None, None))(grasps, p["positives"][s], p["positives_mask"][s])
         index = choose(prob, valid, k_choose)
         wrong = live & ~right[index]
+        before = count
         buf, count = push(buf, count, wrong, codes[index], 0.0, widths[index])
-        has_pos = p["positives_mask"][s].any()
         pos = jax.random.categorical(k_pos, jnp.where(p["positives_mask"][s], 0.0, -jnp.inf))
-        buf, count = push(buf, count, wrong & has_pos, p["positive_codes"][s, pos], 1.0, p["positives"][s, pos, 3])
+        buf, count = push(buf, count, wrong & p["positives_mask"][s].any(), p["positive_codes"][s, pos], 1.0,
+                          p["positives"][s, pos, 3])
         if config.active:
             ask_valid = valid & (jnp.arange(codes.shape[0]) != index)
             ask = jnp.argmax(jnp.where(ask_valid, bald(mean, var), -jnp.inf))
             buf, count = push(buf, count, live & ask_valid.any(), codes[ask], right[ask].astype(jnp.float32), widths[ask])
-        model = refit(model, buf["codes"], buf["y"], buf["mask"], gcfg, config.refit_steps)
-        opening = _openings(model, buf["codes"], buf["y"], buf["open"], buf["mask"], gcfg)
-        corrections = corrections + wrong.astype(corrections.dtype)
-        score = _test_score(model, opening, p, tests, k_test)
-        return (model, opening, buf, count, corrections), (count, corrections, score, live & ~wrong)
 
-    init = (model, opening, buf, jnp.asarray(0), jnp.asarray(0))
-    _, (counts, corrections, scores, accepted) = jax.lax.scan(
+        def update(model):
+            model = refit(model, buf["codes"], buf["y"], buf["mask"], gcfg, config.refit_steps)
+            opening = _openings(model, buf["codes"], buf["y"], buf["open"], buf["mask"], gcfg)
+            return model, opening, _test_score(model, opening, p, tests, k_test)
+
+        # No new label (an accepted grasp, no query): the model, and so its score, stay as they were.
+        model, opening, score = jax.lax.cond(count > before, update, lambda m: (m, opening, score), model)
+        corrections = corrections + wrong.astype(corrections.dtype)
+        return (model, opening, score, buf, count, corrections), (count, corrections, score, live & ~wrong)
+
+    init = (model, opening, score0, buf, jnp.asarray(0), jnp.asarray(0))
+    final, (counts, corrections, scores, accepted) = jax.lax.scan(
         step, init, (stream, jax.random.split(key, stream.shape[0])))
     zero = jnp.zeros((1,), counts.dtype)
     return (jnp.concatenate([zero, counts]), jnp.concatenate([zero, corrections]),
-            jnp.concatenate([score0[None], scores]), accepted)
+            jnp.concatenate([score0[None], scores]), accepted, final[3]["codes"], final[3]["y"], final[3]["mask"])
 
 
 @partial(jax.jit, static_argnames="config")

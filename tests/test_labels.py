@@ -122,3 +122,37 @@ def test_concurrent_appends_never_interleave(tmp_path):
         list(pool.map(lambda i: append_label(path, _label(i, scene=f"s{i % 4}.png")), range(40)))
     got = read_labels(path)
     assert sorted(label.grasp[0] for label in got) == [100.0 + i for i in range(40)]
+
+
+def test_labeling_view_click_proposes_nearest_and_marks_to_the_store(tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from types import SimpleNamespace
+
+    from lgps_jax.labeling import LabelingView
+
+    candidates = np.array([[10, 10, 0.0], [50, 12, 0.5], [52, 40, -0.3], [200, 100, 1.0]], np.float32)
+    fig, ax = plt.subplots()
+    store_path = tmp_path / "labels.jsonl"
+    view = LabelingView(ax, np.zeros((120, 240, 3), np.uint8), "s.png", candidates, store_path, opening=33.0,
+                        who="clicker", n_nearest=2)
+    with pytest.raises(ValueError, match="click near a grasp first"):
+        view.mark(True)
+    # A left click in the axes (as matplotlib delivers it) proposes the 2 nearest, closest first.
+    view._on_click(SimpleNamespace(inaxes=ax, button=1, xdata=48.0, ydata=20.0))
+    np.testing.assert_array_equal(view.proposed, [1, 2])
+    assert view.selected == 1
+    view._on_key(SimpleNamespace(key="p"))
+    assert view._on_key(SimpleNamespace(key="tab")) is None and view.selected == 2
+    view._on_key(SimpleNamespace(key="n"))
+    got = read_labels(store_path)
+    assert [(g.positive, g.grasp[:2], g.grasp[3], g.who) for g in got] == [
+        (True, (50.0, 12.0), 33.0, "clicker"), (False, (52.0, 40.0), 33.0, "clicker")]
+    # Marking the same candidate again is refused by the store and reported on the figure, not raised.
+    view._on_key(SimpleNamespace(key="n"))
+    assert "already labels this grasp" in ax.get_title() and len(read_labels(store_path)) == 2
+    with pytest.raises(ValueError, match="no candidates"):
+        LabelingView(ax, np.zeros((8, 8, 3), np.uint8), "s.png", np.zeros((0, 3)), store_path)
+    plt.close(fig)

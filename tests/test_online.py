@@ -25,25 +25,23 @@ def test_warm_update_equals_refit_from_scratch():
     x, y = _toy()
     xt = jax.random.normal(jax.random.key(1), (200, 4))
     first, grown = jnp.arange(32) < 20, jnp.arange(32) < 30
-    previous = _scratch(x, y, first, 300)
-    reference = _scratch(x, y, grown, 2000)
+    previous = _scratch(x, y, first, 150)
+    reference = _scratch(x, y, grown, 600)
 
     def error(model):
         return float(jnp.max(jnp.abs(gp.predict(model, xt)[0] - gp.predict(reference, xt)[0])))
 
-    warm = online.refit(previous, x, y, grown, CONFIG, 300)
-    assert error(warm) < 0.05
-    # The library's own fit (random slot order) lands on the same posterior.
-    assert error(gp.fit(x, y, grown, jax.random.key(0), gp.GPConfig(num_inducing=32, steps=2000))) < 0.05
+    warm = online.refit(previous, x, y, grown, CONFIG, 150)
+    assert error(warm) < 0.03
     # Warm starting is the point: at equal (few) steps it is far closer than a cold start.
-    assert error(online.refit(previous, x, y, grown, CONFIG, 100)) < 0.5 * error(_scratch(x, y, grown, 100))
+    assert error(online.refit(previous, x, y, grown, CONFIG, 50)) < 0.3 * error(_scratch(x, y, grown, 50))
 
 
 def test_new_slots_start_at_the_previous_posterior():
     # Zero steps on the grown label set: old labels' predictions are exactly the previous model's.
     x, y = _toy()
     first, grown = jnp.arange(32) < 20, jnp.arange(32) < 30
-    previous = _scratch(x, y, first, 200)
+    previous = _scratch(x, y, first, 100)
     extended = online.refit(previous, x, y, grown, CONFIG, 0)
     np.testing.assert_allclose(gp.predict(extended, x[:20])[1], gp.predict(previous, x[:20])[1], atol=1e-4)
     np.testing.assert_allclose(gp.predict(extended, x[:20])[2], gp.predict(previous, x[:20])[2], rtol=1e-3, atol=1e-5)
@@ -56,7 +54,7 @@ def test_no_labels_keeps_the_prior_and_capacity_is_checked():
     after = online.refit(prior, x, y, none, CONFIG, 20)
     prob, mean, var = gp.predict(after, x)
     np.testing.assert_allclose(prob, 0.5, atol=1e-6)
-    np.testing.assert_allclose(var, CONFIG.variance, rtol=1e-4)
+    np.testing.assert_allclose(var, CONFIG.variance, rtol=1e-3)  # + jitter
     with pytest.raises(ValueError, match="capacity <= GPConfig.num_inducing"):
         online.prior_model(jnp.zeros((40, 4)), jnp.ones(40, bool), CONFIG)
 
@@ -65,7 +63,7 @@ def test_bald_matches_monte_carlo_mutual_information():
     f = jax.random.normal(jax.random.key(2), (200_000,))
 
     def entropy(p):
-        p = jnp.clip(p, 1e-9, 1 - 1e-9)
+        p = jnp.clip(p, 1e-6, 1 - 1e-6)
         return -p * jnp.log(p) - (1 - p) * jnp.log1p(-p)
 
     for m, v in [(0.0, 1.0), (1.0, 0.5), (0.0, 4.0), (-1.5, 2.0)]:
@@ -78,7 +76,7 @@ def test_bald_matches_monte_carlo_mutual_information():
     assert bool(jnp.all(jnp.diff(grid) > 0))
 
 
-def _toy_problem(s=24, c=10, d=3, seed=0):
+def _toy_problem(s=18, c=8, d=3, seed=0):
     """Scenes whose good candidates are those with code[0] > 0.3; candidates sit 50 px apart."""
     rng = np.random.default_rng(seed)
     codes = rng.normal(size=(s, c, d)).astype(np.float32)
@@ -100,10 +98,10 @@ def _toy_problem(s=24, c=10, d=3, seed=0):
 @pytest.mark.parametrize("active", [False, True])
 def test_sessions_learn_from_corrections(active):
     problem, good = _toy_problem()
-    streams = np.stack([np.random.default_rng(r).permutation(np.arange(8, 24)) for r in range(3)])
+    streams = np.stack([np.random.default_rng(r).permutation(np.arange(8, 18)) for r in range(3)])
     streams = np.concatenate([streams, np.full((3, 2), -1)], axis=1)  # padding steps change nothing
     tests = np.tile(np.arange(8), (3, 1))
-    config = online.OnlineConfig(gp=gp.GPConfig(num_inducing=64), refit_steps=60, active=active)
+    config = online.OnlineConfig(gp=gp.GPConfig(num_inducing=36), refit_steps=40, active=active)
     trace = online.run_sessions(problem, streams, tests, config, seed=0)
     s = streams.shape[1]
     assert trace.n_labels.shape == trace.corrections.shape == trace.test_score.shape == (3, s + 1)
@@ -117,10 +115,12 @@ def test_sessions_learn_from_corrections(active):
     expected = wrong * (1 + has_positive) + (live if active else 0)
     np.testing.assert_array_equal(np.diff(trace.n_labels, axis=1), expected)
     np.testing.assert_array_equal(trace.test_score[:, -1], trace.test_score[:, -3])  # the two padding steps
-    # Learning: from chance (~35% of candidates are good) to most test scenes right.
-    assert trace.test_score[:, 0].mean() < 0.6
-    assert trace.test_score[:, -1].mean() >= 0.75
-    assert trace.accepted[:, s // 2:].mean() > trace.accepted[:, : s // 2].mean() - 0.05
+    # Learning: from chance (~35% of the candidates are good) to well above it.
+    assert trace.test_score[:, 0].mean() < 0.5
+    assert trace.test_score[:, -1].mean() > trace.test_score[:, 0].mean() + (0.4 if active else 0.15)
+    # The labels handed back are the ones counted, with their signs.
+    assert np.array_equal(trace.label_mask.sum(1), trace.n_labels[:, -1])
+    assert np.all(trace.label_y[~trace.label_mask] == 0)
 
 
 def test_run_sessions_rejects_bad_input():

@@ -1,0 +1,254 @@
+"""The label-budget sweep for Ours-CNN, GG-CNN and GR-ConvNet on exactly the LGPS sweep's labels.
+
+    python -m experiments.baselines_sweep                                     # all methods, default steps
+    python -m experiments.baselines_sweep --pack .carry/cornell01.npz --candidates .carry/cornell_candidates.npz
+    python -m experiments.baselines_sweep --tiny                              # CPU smoke run (< 3 min)
+
+Protocol, splits and label draws are those of ``experiments/cornell_sweep.py``: the problem comes from
+``lgps_jax.sweep.build_problem`` with the same seed and replicates (dummy codes: only the indices are
+used), and the script checks that its draws equal the ones the LGPS sweep's budget list gives. Each
+(budget, replicate) is one run; all runs of a method are one training call (vmapped on accelerators).
+GG-CNN / GR-ConvNet learn from the run's positives (``lgps_jax.baselines.fit_and_predict``, test crops
+centred on the image); Ours-CNN from its positives and negatives and selects among the scene's cached
+candidates (``lgps_jax.baselines.cnn_ablation.fit_and_select``). The rectangle metric scores all.
+
+Writes under ``--out``: ``baselines_sweep.json`` ({method: {budget: {mean, std, scores, n_labels}}} +
+``_meta``), ``baselines_predictions.jsonl`` (one line per method, budget, replicate and test scene, the
+format of ``cornell_predictions.jsonl``; ``score`` is null for GG-CNN / GR-ConvNet) and
+``baselines_sweep.png`` (with LGPS, Ours-LR and random from ``cornell_sweep.json`` when it is there).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import time
+from pathlib import Path
+
+import lgps_jax  # noqa: F401  (XLA flags before jax)
+import jax
+import numpy as np
+
+from experiments._common import REPO, load_scenes, machine_info, scene_candidates
+from experiments.cornell_sweep import budget_key, plot, summarise
+from lgps_jax.baselines import BaselineConfig, Labels, fit_and_predict
+from lgps_jax.baselines.cnn_ablation import CNNConfig, fit_and_select
+from lgps_jax.data import label_pool, object_split
+from lgps_jax.metrics import rectangle_match
+from lgps_jax.patches import PatchConfig
+from lgps_jax.sweep import ALL, SweepResult, build_problem
+from lgps_jax.vae import VAEConfig
+
+METHODS = ("Ours-CNN", "GG-CNN", "GR-ConvNet")
+# Maximal steps per method for the full GPU sweep (early stopping usually ends runs sooner);
+# GR-ConvNet at 224 px is the heaviest, hence fewer steps. --steps overrides.
+STEPS = {"Ours-CNN": 1000, "GG-CNN": 1000, "GR-ConvNet": 500}
+TINY_STEPS = 6
+
+
+def parse_budgets(text: str) -> list[int]:
+    """``"0,10,all"`` -> ``[0, 10, ALL]``."""
+    try:
+        return [ALL if b.strip().lower() == "all" else int(b) for b in text.split(",")]
+    except ValueError:
+        raise SystemExit(f"--budgets {text!r}: expected comma-separated integers or 'all'") from None
+
+
+def parse_steps(text: str | None, methods, tiny: bool) -> dict[str, int]:
+    """``None`` -> defaults; ``"300"`` -> every method; ``"GR-ConvNet=300,GG-CNN=800"`` -> per method."""
+    steps = {m: TINY_STEPS if tiny else STEPS[m] for m in methods}
+    if text is None:
+        return steps
+    if "=" not in text:
+        return dict.fromkeys(methods, int(text))
+    for item in text.split(","):
+        name, value = item.split("=")
+        if name not in steps:
+            raise SystemExit(f"--steps: unknown method {name!r}; expected one of {list(steps)}")
+        steps[name] = int(value)
+    return steps
+
+
+def make_configs(methods, steps: dict[str, int], tiny: bool, vmap: bool | None) -> dict:
+    """The configuration of every method (tiny networks and inputs for a CPU smoke run)."""
+    out = {}
+    for m in methods:
+        common = {"steps": steps[m], "vmap_runs": vmap}
+        if tiny:
+            common.update(eval_every=max(1, steps[m] // 2), batch=4)
+        if m == "Ours-CNN":
+            if tiny:
+                out[m] = CNNConfig(vae=VAEConfig(patch_size=16, widths=(8, 16), hidden=32, latent_dim=4),
+                                   patch=PatchConfig(size=16, scale=8.0), score_batch=64, **{**common, "batch": 16})
+            else:
+                out[m] = CNNConfig(**common)
+        elif m == "GG-CNN":
+            out[m] = BaselineConfig.ggcnn(**({"input_size": 96} if tiny else {}), **common)
+        else:
+            out[m] = BaselineConfig.grconvnet(**({"input_size": 96, "channels": 8, "n_residual": 1} if tiny else {}),
+                                              **common)
+    return out
+
+
+def dummy_problem(scenes, candidates, budgets, replicates: int, seed: int):
+    """``build_problem`` with zero codes: the label draws, test scenes and padded positives only."""
+    n_labels = len(label_pool(scenes, np.arange(len(scenes))).grasps)
+    return build_problem(scenes, candidates, [np.zeros((len(c), 1), np.float32) for c in candidates],
+                         np.zeros((n_labels, 1), np.float32), budgets, replicates, seed)
+
+
+def lgps_sweep_budgets(scenes, replicates: int, seed: int, step: int = 10) -> list[int]:
+    """The budget list ``experiments/cornell_sweep.py`` uses with its defaults (``--budget-step 10``)."""
+    pool = label_pool(scenes, np.arange(len(scenes)))
+    smallest = min(int(np.isin(pool.scene_index, object_split(scenes, seed + r).pool_indices).sum())
+                   for r in range(replicates))
+    return list(range(0, smallest + 1, step)) + [ALL]
+
+
+def same_draws(mine, theirs) -> bool:
+    """Whether every budget both problems share draws the same labels, in the same order, per replicate."""
+    if not np.array_equal(mine.test_scenes, theirs.test_scenes):
+        return False
+    shared = 0
+    for b, budget in enumerate(mine.budgets):
+        match = np.flatnonzero(theirs.budgets == budget)
+        if not len(match):
+            continue
+        shared += 1
+        for r in range(mine.label_index.shape[1]):
+            ours = mine.label_index[b, r][mine.label_mask[b, r]]
+            other = theirs.label_index[match[0], r][theirs.label_mask[match[0], r]]
+            if not np.array_equal(ours, other):
+                return False
+    return shared > 0
+
+
+def run_labels(problem, pool) -> list[Labels]:
+    """The labels of every run, budget-major: run ``b * R + r`` is budget ``b``, replicate ``r``."""
+    out = []
+    for b in range(problem.label_index.shape[0]):
+        for r in range(problem.label_index.shape[1]):
+            idx = problem.label_index[b, r][problem.label_mask[b, r]]
+            out.append(Labels(pool.scene_index[idx], pool.grasps[idx], pool.is_positive[idx]))
+    return out
+
+
+_match = jax.jit(jax.vmap(rectangle_match))
+
+
+def run_method(name: str, config, scenes, candidates, problem, pool, seed: int) -> SweepResult:
+    """Trains every run of ``problem`` and scores its choices: :class:`SweepResult` ``(B, R, T, ...)``."""
+    rgb, depth = np.stack([s.rgb for s in scenes]), np.stack([s.depth for s in scenes])
+    tests = np.unique(problem.test_scenes)
+    labels = run_labels(problem, pool)
+    if name == "Ours-CNN":
+        grasps, scores = fit_and_select(config, rgb, depth, labels, rgb[tests], depth[tests],
+                                        [candidates[s] for s in tests], seed)
+    else:
+        grasps = fit_and_predict(config, rgb, depth, labels, rgb[tests], depth[tests], seed)
+        scores = np.full(grasps.shape[:2], np.nan, np.float32)
+    n_budgets, n_reps, n_test = problem.label_index.shape[0], problem.label_index.shape[1], problem.test_scenes.shape[1]
+    column = np.searchsorted(tests, problem.test_scenes)  # (R, T) into the union of test scenes
+    runs = np.arange(n_budgets * n_reps).reshape(n_budgets, n_reps)
+    chosen = grasps[runs[:, :, None], column[None]]  # (B, R, T, 5)
+    flat_scenes = np.broadcast_to(problem.test_scenes, (n_budgets, n_reps, n_test)).reshape(-1)
+    correct = np.asarray(_match(chosen.reshape(-1, 5), problem.positives[flat_scenes], problem.positives_mask[flat_scenes]))
+    return SweepResult(correct.reshape(n_budgets, n_reps, n_test), chosen, scores[runs[:, :, None], column[None]])
+
+
+def prediction_lines(name: str, problem, result: SweepResult, scene_ids):
+    """The ``cornell_predictions.jsonl`` lines of one method."""
+    for b in range(len(problem.budgets)):
+        for r in range(problem.test_scenes.shape[0]):
+            for t, scene in enumerate(problem.test_scenes[r]):
+                x, y, theta, width, height = (float(v) for v in result.grasps[b, r, t])
+                score = float(result.scores[b, r, t])
+                yield json.dumps({"method": name, "budget": budget_key(problem, b),
+                                  "n_labels": int(problem.budget_size[b, r]), "replicate": r,
+                                  "scene": str(scene_ids[scene]), "x": x, "y": y, "theta": theta, "width": width,
+                                  "height": height, "score": score if np.isfinite(score) else None,
+                                  "correct": bool(result.correct[b, r, t])})
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--root", default=str(REPO.parent / "shared" / "data" / "cornell"))
+    ap.add_argument("--pack", default=None, help="scene pack (lgps_jax.data.pack) instead of --root")
+    ap.add_argument("--candidates", default=str(REPO / "experiments" / "cache" / "cornell_candidates.npz"))
+    ap.add_argument("--steps", default=None, help=f"max steps: N for all, or 'GR-ConvNet=N,...' (default {STEPS})")
+    ap.add_argument("--replicates", type=int, default=None, help="default 5 (1 with --tiny)")
+    ap.add_argument("--budgets", default=None, help="default 0,10,20,40,80,160,320,all (0,10 with --tiny)")
+    ap.add_argument("--methods", default=",".join(METHODS))
+    ap.add_argument("--seed", type=int, default=0, help="split / draw seed, as cornell_sweep.py's --seed")
+    ap.add_argument("--vmap", choices=("auto", "on", "off"), default="auto",
+                    help="vmap the runs of a method (auto: on accelerators only)")
+    ap.add_argument("--tiny", action="store_true", help="tiny networks, a few steps, 2 budgets, 1 replicate")
+    ap.add_argument("--out", default=str(REPO / "experiments" / "results"))
+    args = ap.parse_args(argv)
+
+    methods = [m.strip() for m in args.methods.split(",")]
+    unknown = sorted(set(methods) - set(METHODS))
+    if unknown:
+        raise SystemExit(f"--methods: unknown {unknown}; expected some of {list(METHODS)}")
+    budgets = parse_budgets(args.budgets or ("0,10" if args.tiny else "0,10,20,40,80,160,320,all"))
+    replicates = args.replicates or (1 if args.tiny else 5)
+    steps = parse_steps(args.steps, methods, args.tiny)
+    configs = make_configs(methods, steps, args.tiny, {"auto": None, "on": True, "off": False}[args.vmap])
+
+    t0 = time.perf_counter()
+    scenes = load_scenes(args.root, args.pack)
+    candidates = scene_candidates(scenes, args.candidates, args.root)
+    pool = label_pool(scenes, np.arange(len(scenes)))
+    problem = dummy_problem(scenes, candidates, budgets, replicates, args.seed)
+    lgps_problem = dummy_problem(scenes, candidates, lgps_sweep_budgets(scenes, replicates, args.seed), replicates,
+                                 args.seed)
+    draws_match = same_draws(problem, lgps_problem)
+    if not draws_match:
+        raise SystemExit("baselines_sweep: label draws differ from cornell_sweep.py's for the shared budgets")
+    load_seconds = time.perf_counter() - t0
+    print(f"{len(scenes)} scenes, {len(pool.grasps)} labels, budgets {[budget_key(problem, b) for b in range(len(budgets))]}, "
+          f"{replicates} replicates x {problem.test_scenes.shape[1]} test scenes; draws match cornell_sweep: "
+          f"{draws_match}; {jax.default_backend()} ({load_seconds:.1f} s to load)", flush=True)
+
+    summary, results, timings = {}, {}, {}
+    for name in methods:
+        print(f"{name}: {len(budgets) * replicates} runs, up to {steps[name]} steps ...", flush=True)
+        start = time.perf_counter()
+        result = run_method(name, configs[name], scenes, candidates, problem, pool, args.seed)
+        seconds = time.perf_counter() - start
+        results[name], summary[name] = result, summarise(problem, result)
+        timings[name] = {"seconds": seconds, "steps": steps[name], "runs": len(budgets) * replicates,
+                         "vmap_runs": configs[name].vmap_runs if configs[name].vmap_runs is not None
+                         else jax.default_backend() != "cpu"}
+        for key, row in summary[name].items():
+            print(f"  {name:10s} budget {key:>4s} ({np.mean(row['n_labels']):6.1f} labels): "
+                  f"{row['mean']:5.1f} +- {row['std']:4.1f} %", flush=True)
+        print(f"  {name}: {seconds:.1f} s", flush=True)
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    meta = {"timings": timings, "load_seconds": load_seconds, "machine": machine_info(), "seed": args.seed,
+            "replicates": replicates, "budgets": [budget_key(problem, b) for b in range(len(budgets))],
+            "tiny": args.tiny, "draws_match_cornell_sweep": draws_match,
+            "configs": {m: dataclasses.asdict(c) for m, c in configs.items()},
+            "test_scenes": problem.test_scenes.tolist(), "n_labels": int(len(pool.grasps))}
+    scene_ids = [s.scene_id for s in scenes]
+    with open(out / "baselines_predictions.jsonl", "w") as f:
+        for name, result in results.items():
+            f.writelines(line + "\n" for line in prediction_lines(name, problem, result, scene_ids))
+    lgps_file = out / "cornell_sweep.json"
+    lgps = json.loads(lgps_file.read_text()) if lgps_file.exists() else {}
+    lgps_meta = lgps.pop("_meta", {})
+    if "test_scenes" in lgps_meta:
+        # Same seed and replicates must give cornell_sweep.py's own test scenes (its run, its data).
+        meta["test_scenes_match_cornell_sweep_json"] = lgps_meta["test_scenes"] == meta["test_scenes"]
+        print(f"test scenes match {lgps_file.name}: {meta['test_scenes_match_cornell_sweep_json']}", flush=True)
+    payload = {**summary, "_meta": meta}
+    (out / "baselines_sweep.json").write_text(json.dumps(payload, indent=1))
+    plot({**lgps, **summary}, problem, out / "baselines_sweep.png")
+    return payload
+
+
+if __name__ == "__main__":
+    main()

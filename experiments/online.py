@@ -1,0 +1,168 @@
+"""Online "correct me only when I am wrong" learning on Cornell vs the offline label-budget sweep.
+
+    python -m experiments.online                        # committed VAE, 5 replicates
+    python -m experiments.online --replicates 2 --budget-step 40   # quicker
+
+Modes, on the same object-wise splits (one test scene per object, seed + r) and the same codes:
+(a) offline: random labels from the pool scenes (``lgps_jax.sweep``, the paper's protocol);
+(b) corrections: the pool scenes come one by one in a random order; the expert corrects wrong
+    selections (the chosen grasp as a negative + one of the scene's positives);
+(c) corrections + active: also one BALD query per scene (``lgps_jax.online``).
+Every candidate and label is encoded once; the rest is GP work on codes (one vmapped call per mode).
+
+Writes ``experiments/results/online.json`` ({mode: {"labels", "score_mean", "score_std"}} + ``_meta``:
+machine, timings, the 80%-level check) and ``online.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import time
+import warnings
+from pathlib import Path
+
+import lgps_jax  # noqa: F401  (XLA flags before jax)
+import numpy as np
+
+from experiments._common import REPO, load_scenes, machine_info, scene_candidates
+from lgps_jax import gp, online
+from lgps_jax.data import label_pool, object_split
+from lgps_jax.encoding import encode_scene_grasps
+from lgps_jax.patches import PatchConfig
+from lgps_jax.select import DEFAULT_VAE, Encoder, load_encoder
+from lgps_jax.sweep import ALL, build_problem, lgps_method, run_sweep
+from lgps_jax.vae import VAEConfig, init_vae
+
+
+def encoder_for(path: str) -> tuple[Encoder, str]:
+    """The VAE at ``path``; without it (before the committed VAE lands) a tiny untrained one, said so."""
+    if Path(path).is_file():
+        return load_encoder(path), str(path)
+    warnings.warn(f"{path} not found: using a tiny UNTRAINED encoder; the figures are not LGPS's")
+    tiny = VAEConfig(patch_size=16, widths=(8, 16), hidden=32, latent_dim=4)
+    return Encoder(params=init_vae(tiny)[1], vae_config=tiny, patch_config=PatchConfig(size=16, scale=8.0)), \
+        "tiny untrained encoder (committed VAE missing)"
+
+
+def step_curve(n_labels: np.ndarray, score: np.ndarray, grid: np.ndarray) -> np.ndarray:
+    """Score ``(R, G)`` at each label count of ``grid``: the last update with at most that many labels."""
+    idx = np.stack([np.searchsorted(n, grid, side="right") - 1 for n in n_labels])
+    return np.take_along_axis(score, idx, axis=1)
+
+
+def first_reaching(labels, mean, level) -> float | None:
+    hit = np.nonzero(np.asarray(mean) >= level)[0]
+    return float(labels[hit[0]]) if len(hit) else None
+
+
+def plot(results: dict, level: float, path: Path, title: str):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 5))
+    for name, r in results.items():
+        x, m, s = np.array(r["labels"]), np.array(r["score_mean"]), np.array(r["score_std"])
+        line, = ax.plot(x, m, label=name, lw=1.8, marker="o" if name.startswith("offline") else None, ms=3)
+        ax.fill_between(x, m - s, m + s, color=line.get_color(), alpha=0.15)
+    ax.axhline(level, color="k", ls=":", lw=1, label="80% of offline (all labels)")
+    ax.set_xlabel("labels the expert gave")
+    ax.set_ylabel("test scenes right (rectangle metric, %)")
+    ax.set_title(title, fontsize=9)
+    ax.set_ylim(0, 100)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv=None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--root", default=str(REPO.parent / "shared" / "data" / "cornell"))
+    ap.add_argument("--candidates", default=str(REPO / "experiments" / "cache" / "cornell_candidates.npz"))
+    ap.add_argument("--vae", default=str(DEFAULT_VAE))
+    ap.add_argument("--replicates", type=int, default=5)
+    ap.add_argument("--budget-step", type=int, default=20)
+    ap.add_argument("--gp-steps", type=int, default=gp.GPConfig.steps)
+    ap.add_argument("--refit-steps", type=int, default=online.OnlineConfig.refit_steps)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", default=str(REPO / "experiments" / "results"))
+    ap.add_argument("--tag", default="online")
+    args = ap.parse_args(argv)
+
+    t0 = time.perf_counter()
+    scenes = load_scenes(args.root)
+    candidates = scene_candidates(scenes, args.candidates, args.root)
+    encoder, encoder_name = encoder_for(args.vae)
+    cand_codes = encode_scene_grasps(encoder, scenes, candidates)
+    pool = label_pool(scenes, np.arange(len(scenes)))
+    label_codes = np.concatenate([c for c in encode_scene_grasps(
+        encoder, scenes, [pool.grasps[pool.scene_index == i] for i in range(len(scenes))]) if len(c)])
+    smallest_pool = min(int(np.isin(pool.scene_index, object_split(scenes, args.seed + r).pool_indices).sum())
+                        for r in range(args.replicates))
+    budgets = list(range(0, smallest_pool + 1, args.budget_step)) + [ALL]
+    problem = build_problem(scenes, candidates, cand_codes, label_codes, budgets, args.replicates, args.seed)
+    t_encode = time.perf_counter() - t0
+
+    results, timings = {}, {"encode_seconds": t_encode}
+    gp_config = gp.GPConfig(steps=args.gp_steps)
+    t = time.perf_counter()
+    offline = run_sweep(lgps_method(gp_config), problem, args.seed)
+    timings["offline_seconds"] = time.perf_counter() - t
+    per_rep = offline.correct.mean(axis=2) * 100  # (B, R)
+    results["offline (random labels)"] = {"labels": problem.budget_size.mean(axis=1).tolist(),
+                                          "score_mean": per_rep.mean(axis=1).tolist(),
+                                          "score_std": per_rep.std(axis=1).tolist()}
+
+    rng = np.random.default_rng(args.seed + 2000)
+    pools = [np.setdiff1d(np.arange(len(scenes)), problem.test_scenes[r]) for r in range(args.replicates)]
+    length = max(len(p) for p in pools)
+    streams = np.full((args.replicates, length), -1, np.int32)
+    for r, p in enumerate(pools):
+        streams[r, : len(p)] = rng.permutation(p)
+    problem_online = online.OnlineProblem.from_sweep(problem)
+    traces = {}
+    for name, active in (("corrections", False), ("corrections + active (BALD)", True)):
+        config = online.OnlineConfig(gp=dataclasses.replace(gp_config, num_inducing=3 * length),
+                                     refit_steps=args.refit_steps, active=active)
+        t = time.perf_counter()
+        trace = online.run_sessions(problem_online, streams, problem.test_scenes, config, args.seed)
+        timings[f"{name}_seconds"] = time.perf_counter() - t
+        top = int(trace.n_labels[:, -1].min())  # every replicate has a score up to here
+        grid = np.arange(0, top + 1)
+        curve = step_curve(trace.n_labels, trace.test_score * 100, grid)
+        results[name] = {"labels": grid.tolist(), "score_mean": curve.mean(0).tolist(), "score_std": curve.std(0).tolist(),
+                         "final_labels": trace.n_labels[:, -1].tolist(), "final_corrections": trace.corrections[:, -1].tolist(),
+                         "final_score": (trace.test_score[:, -1] * 100).tolist(),
+                         "accepted_rate": trace.accepted.mean(1).tolist()}
+        traces[name] = trace
+
+    off = results["offline (random labels)"]
+    level = 0.8 * off["score_mean"][-1]
+    target = {"level": level, "offline_labels": first_reaching(off["labels"], off["score_mean"], level)}
+    for name in traces:
+        r = results[name]
+        target[name] = first_reaching(r["labels"], r["score_mean"], level)
+    if target["offline_labels"] and target["corrections"] is not None:
+        target["corrections_ratio"] = target["corrections"] / target["offline_labels"]
+    meta = {"machine": machine_info(), "timings": timings, "encoder": encoder_name, "replicates": args.replicates,
+            "gp_config": dataclasses.asdict(gp_config), "refit_steps": args.refit_steps, "seed": args.seed,
+            "stream_length": length, "target_80": target}
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    payload = {**results, "_meta": meta}
+    (out / f"{args.tag}.json").write_text(json.dumps(payload, indent=1))
+    plot(results, level, out / f"{args.tag}.png",
+         f"Cornell 01, {args.replicates} replicates, encoder: {encoder_name}; 80% level {level:.1f}%")
+    for name, r in results.items():
+        print(f"{name:30s} labels {r['labels'][-1]:6.1f}  final {r['score_mean'][-1]:5.1f} +- {r['score_std'][-1]:4.1f}%")
+    print("80% level:", json.dumps(target), "| timings:", json.dumps({k: round(v, 1) for k, v in timings.items()}))
+    return payload
+
+
+if __name__ == "__main__":
+    main()

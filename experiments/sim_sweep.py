@@ -1,0 +1,198 @@
+"""The paper's "our dataset" label-budget sweep, on the simulated preference dataset.
+
+    python experiments/make_sim_dataset.py /tmp/simds            # 91 scenes, 49 s
+    python -m experiments.sim_sweep --root /tmp/simds [--vae PATH | --tiny] [--budgets 0 4 8 24 48 96 all] [--once]
+
+Same protocol, methods and output formats as ``experiments/cornell_sweep.py`` (one test scene per
+object, 5 replicates, budgets 0, 4, 8, ... and the whole pool; every fit of a method in one
+compiled call; stepped budgets up to ``--max-budget``, 96 by default: every
+budget up to the whole pool of ~1000 labels is ~500 fits, too many for a 2-core CPU). Candidates come from the generator with its defaults (it segments the renders:
+mean IoU 0.91 with the part masks, printed below), without Cornell's MOG2 backgrounds. Codes use
+the VAE's encoder with the sim camera's pixel size (``lgps_jax.demo.for_camera``).
+
+Correctness two ways: the rectangle metric against the rule's positives (``correct``), and the
+part rule (``on_rule``: the grasp centre on a part the category's rule allows, within
+``DemoConfig.part_tolerance`` px of its mask). Writes ``sim_sweep.json`` ({method: {budget:
+{mean, std, scores, n_labels, part_rule_mean, part_rule_std}}} + _meta), ``sim_predictions.jsonl``
+(cornell_predictions' fields + ``on_rule``, ``part``) and ``sim_sweep.png``.
+Paper on its real dataset: 74% @24 labels, 93.57% @96; GR-ConvNet 75% @300, GG-CNN 60%.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import time
+from pathlib import Path
+
+import lgps_jax  # noqa: F401  (XLA flags before jax)
+import lgps_jax.sim  # noqa: F401  (MUJOCO_GL before mujoco)  # isort: skip
+
+import cv2
+import numpy as np
+
+from experiments._common import REPO, load_scenes, machine_info, scene_candidates
+from experiments.cornell_sweep import budget_key, summarise, timed
+from lgps_jax import gp
+from lgps_jax.candidates import CandidateConfig, segment
+from lgps_jax.data import label_pool, object_split
+from lgps_jax.demo import DemoConfig, default_vae, for_camera, parts_at, tiny_encoder
+from lgps_jax.encoding import encode_scene_grasps
+from lgps_jax.logreg import LogRegConfig
+from lgps_jax.select import load_encoder
+from lgps_jax.sim.camera import Camera
+from lgps_jax.sweep import ALL, build_problem, lgps_method, logreg_method, random_method, run_sweep
+
+PAPER = {"LGPS (paper, real dataset)": [(24, 74.0), (96, 93.57)], "GR-ConvNet (paper)": [(300, 75.0)],
+         "GG-CNN (paper)": [(300, 60.0)]}
+
+
+def scene_parts(scene) -> tuple[np.ndarray, dict]:
+    """The part image ``(H, W)`` (-1 = background) and the sim JSON of a simulated scene."""
+    folder, sid = Path(scene.path).parent, scene.scene_id
+    parts = cv2.imread(str(folder / f"{sid}parts.png"), cv2.IMREAD_UNCHANGED)
+    if parts is None:
+        raise FileNotFoundError(f"{folder / f'{sid}parts.png'}: missing or unreadable; expected a simulated dataset "
+                                "written by lgps_jax.sim.write_dataset")
+    return parts.astype(np.int16) - 1, json.loads((folder / f"{sid}sim.json").read_text())
+
+
+def allowed_parts(meta: dict) -> np.ndarray:
+    """``(P + 1,)`` bool: part k allowed by the scene's rule; the last entry is "no part"."""
+    names = [p["name"] for p in meta["parts"]]
+    return np.array([n in meta["rule"]["grasp"] for n in names] + [False])
+
+
+def on_rule(grasps: np.ndarray, parts: np.ndarray, meta: dict, tolerance: float) -> tuple[np.ndarray, np.ndarray]:
+    """(on an allowed part ``(N,)`` bool, part index ``(N,)``) of grasps ``(N, 5)`` on one scene."""
+    part = parts_at(parts, grasps[:, :2], tolerance)
+    return allowed_parts(meta)[part], part
+
+
+def plot(summary: dict, path: Path, title: str) -> None:
+    """Rectangle metric (solid) and part rule (dashed) per method against the number of labels."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 5))
+    for colour, (name, per_budget) in zip(("C0", "C1", "C2", "C3", "C4"), summary.items()):
+        xs = np.array([np.mean(v["n_labels"]) for v in per_budget.values()])
+        for key, style in (("", "-"), ("part_rule_", "--")):
+            mean = np.array([v[f"{key}mean"] for v in per_budget.values()])
+            std = np.array([v[f"{key}std"] for v in per_budget.values()])
+            ax.plot(xs, mean, style, color=colour, lw=1.6, label=f"{name} ({'part rule' if key else 'rectangle'})")
+            ax.fill_between(xs, mean - std, mean + std, color=colour, alpha=0.1)
+    for marker, (name, pts) in zip("o^s", PAPER.items()):
+        ax.scatter(*zip(*pts), marker=marker, color="k", zorder=5, s=28, label=name)
+    ax.set_xlabel("number of labels")
+    ax.set_ylabel("test scenes right (%)")
+    ax.set_title(title, fontsize=9)
+    ax.set_ylim(0, 100)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--root", required=True, help="a dataset written by experiments/make_sim_dataset.py")
+    ap.add_argument("--candidates", default=str(REPO / "experiments" / "cache" / "sim_candidates.npz"))
+    ap.add_argument("--vae", default=None, help="trained VAE (default: lgps_jax.demo.default_vae())")
+    ap.add_argument("--tiny", action="store_true", help="untrained 16-px encoder (smoke test)")
+    ap.add_argument("--replicates", type=int, default=5)
+    ap.add_argument("--budget-step", type=int, default=4)
+    ap.add_argument("--max-budget", type=int, default=96,
+                    help="stepped budgets stop here (the paper reports 24 and 96); 'all' is always run")
+    ap.add_argument("--budgets", nargs="+", default=None,
+                    help="explicit budgets instead of the steps, e.g. 0 4 8 24 48 96 all")
+    ap.add_argument("--once", action="store_true", help="time the first (compiling) call only; no repeat")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--gp-steps", type=int, default=gp.GPConfig.steps)
+    ap.add_argument("--out", default=str(REPO / "experiments" / "results"))
+    ap.add_argument("--tag", default="sim")
+    args = ap.parse_args(argv)
+
+    scenes = load_scenes(args.root)
+    meta = [scene_parts(s) for s in scenes]
+    camera = Camera.from_dict(meta[0][1]["camera"])
+    candidates = scene_candidates(scenes, args.candidates, args.root)
+    iou = [float((m & (p >= 0)).sum() / max((m | (p >= 0)).sum(), 1))
+           for s, (p, _) in zip(scenes, meta) for m in [segment(s.rgb, s.depth, CandidateConfig())]]
+    print(f"{len(scenes)} scenes, {sum(map(len, candidates))} candidates, generator mask IoU {np.mean(iou):.3f}")
+    if args.tiny:
+        encoder, vae = tiny_encoder(), "tiny (untrained)"
+    else:
+        vae = str(args.vae or default_vae())
+        encoder = load_encoder(vae)
+    encoder = for_camera(encoder, camera)
+    t0 = time.perf_counter()
+    cand_codes = encode_scene_grasps(encoder, scenes, candidates)
+    pool = label_pool(scenes, np.arange(len(scenes)))
+    label_codes = np.concatenate([c for c in encode_scene_grasps(
+        encoder, scenes, [pool.grasps[pool.scene_index == i] for i in range(len(scenes))]) if len(c)])
+    t_encode = time.perf_counter() - t0
+    smallest = min(int(np.isin(pool.scene_index, object_split(scenes, args.seed + r).pool_indices).sum())
+                   for r in range(args.replicates))
+    budgets = (list(range(0, min(smallest, args.max_budget) + 1, args.budget_step)) + [ALL] if args.budgets is None
+               else [ALL if b == "all" else min(int(b), smallest) for b in args.budgets])
+    problem = build_problem(scenes, candidates, cand_codes, label_codes, budgets, args.replicates, args.seed)
+
+    gp_config = gp.GPConfig(steps=args.gp_steps)
+    methods = {"LGPS": lgps_method(gp_config), "Ours-LR": logreg_method(LogRegConfig(), gp_config),
+               "random": random_method(gp_config)}
+    tol = DemoConfig().part_tolerance
+    summary, timings, results, rule_ok, rule_part = {}, {}, {}, {}, {}
+    for name, method in methods.items():
+        result, first = timed(run_sweep, method, problem, args.seed)
+        steady = first if args.once else timed(run_sweep, method, problem, args.seed)[1]
+        timings[name] = {"sweep_first_call_seconds": first, "sweep_seconds": None if args.once else steady,
+                         "fits": int(problem.label_index.shape[0] * problem.label_index.shape[1])}
+        ok = np.zeros(result.correct.shape, bool)
+        part = np.zeros(result.correct.shape, int)
+        for r in range(problem.test_scenes.shape[0]):
+            for t, s in enumerate(problem.test_scenes[r]):
+                ok[:, r, t], part[:, r, t] = on_rule(result.grasps[:, r, t], *meta[s], tol)
+        summary[name] = summarise(problem, result)
+        for b, key in enumerate(summary[name]):
+            per_rep = ok[b].mean(axis=1) * 100
+            summary[name][key].update(part_rule_mean=float(per_rep.mean()), part_rule_std=float(per_rep.std()))
+        results[name], rule_ok[name], rule_part[name] = result, ok, part
+        row = {k: (round(v["mean"], 1), round(v["part_rule_mean"], 1)) for k, v in summary[name].items()
+               if k in ("0", "4", "8", "24", "48", "96", "all")}
+        print(f"{name:8s} (rectangle %, part rule %) {row}  sweep {steady:.2f}s", flush=True)
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    payload = {**summary, "_meta": {"timings": timings, "machine": machine_info(), "vae": vae,
+                                    "gp_config": dataclasses.asdict(gp_config), "replicates": args.replicates,
+                                    "seed": args.seed, "encode_seconds": t_encode, "generator_mask_iou": float(np.mean(iou)),
+                                    "n_candidates": int(sum(map(len, candidates))), "n_labels": int(len(label_codes)),
+                                    "part_tolerance_px": tol, "test_scenes": problem.test_scenes.tolist(),
+                                    "root": str(args.root)}}
+    (out / f"{args.tag}_sweep.json").write_text(json.dumps(payload, indent=1))
+    with open(out / f"{args.tag}_predictions.jsonl", "w") as f:
+        for name, result in results.items():
+            for b in range(len(problem.budgets)):
+                for r in range(problem.test_scenes.shape[0]):
+                    for t, s in enumerate(problem.test_scenes[r]):
+                        x, y, theta, width, height = (float(v) for v in result.grasps[b, r, t])
+                        f.write(json.dumps({"method": name, "budget": budget_key(problem, b),
+                                            "n_labels": int(problem.budget_size[b, r]), "replicate": r,
+                                            "scene": scenes[s].scene_id, "x": x, "y": y, "theta": theta,
+                                            "width": width, "height": height,
+                                            "score": float(result.scores[b, r, t]),
+                                            "correct": bool(result.correct[b, r, t]),
+                                            "on_rule": bool(rule_ok[name][b, r, t]),
+                                            "part": int(rule_part[name][b, r, t])}) + "\n")
+    plot(summary, out / f"{args.tag}_sweep.png", f"simulated dataset: {problem.test_scenes.shape[1]} test scenes "
+         f"(one per object), {problem.test_scenes.shape[0]} replicates, VAE {Path(vae).name}")
+    return payload
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,383 @@
+"""The ``lgps`` command line: label, fit, select, candidates, sweep, demo.
+
+    lgps label labels.jsonl --scene data/01/pcd0100r.png --grasp 310 240 0.4 35 --positive --who me
+    lgps fit labels.jsonl --vae lgps_jax/assets/vae_cornell.msgpack --out model.msgpack
+    lgps select scene_r.png scene_d.tiff --model model.msgpack --json
+    lgps candidates --scene pcd0100 --out candidates.png
+    lgps sweep -- --replicates 2 --budget-step 20
+    lgps demo ...
+
+Every command reports bad input (missing or corrupt file, wrong image size, NaN depth, unknown scene,
+malformed label store) as ``lgps <command>: error: <message>`` on stderr with exit code 1 (argparse's
+own usage errors exit with 2), never with a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from lgps_jax.checkpoint import CheckpointError
+from lgps_jax.candidates import NoObjectError
+from lgps_jax.data import DataError
+from lgps_jax.labels import LabelStoreError
+
+MODEL_KIND = "lgps_model"
+
+
+def default_root() -> Path:
+    """Cornell data: ``$LGPS_SHARED/data/cornell``, else ``../shared/data/cornell`` next to the repository."""
+    shared = os.environ.get("LGPS_SHARED")
+    return (Path(shared) if shared else Path(__file__).resolve().parents[2] / "shared") / "data" / "cornell"
+
+
+class CommandError(ValueError):
+    """A command cannot run with the arguments it was given (message names the argument and value)."""
+
+
+# ----------------------------------------------------------------------------------------------- model file
+
+def save_model(path, model, vae: str | Path, gp_config, meta: dict) -> None:
+    """Writes a fitted :class:`lgps_jax.select.LGPSModel`'s GPs; the encoder is referenced by its VAE file."""
+    from lgps_jax import checkpoint
+
+    tree = {"classifier": model.classifier, "opening": model.opening}
+    checkpoint.save(path, MODEL_KIND, tree, {"vae": str(Path(vae).resolve()), "gp_config": dataclasses.asdict(gp_config),
+                                             "n_labels": int(model.opening.codes.shape[0]),
+                                             "latent_dim": int(model.opening.codes.shape[1]), **meta})
+
+
+def load_model(path, vae: str | Path | None = None):
+    """Reads a model written by :func:`save_model` -> ``(LGPSModel, meta)``; ``vae`` overrides the stored path."""
+    import jax
+
+    from lgps_jax import checkpoint, gp
+    from lgps_jax.select import LGPSModel, load_encoder
+
+    meta = checkpoint.read_meta(path, MODEL_KIND)
+    try:
+        config = gp.GPConfig(**meta["gp_config"])
+        n, d = int(meta["n_labels"]), int(meta["latent_dim"])
+    except (KeyError, TypeError, ValueError) as e:
+        raise CheckpointError(f"model {path} has unusable meta: {e}") from e
+    encoder = load_encoder(vae or meta["vae"])
+    if encoder.vae_config.latent_dim != d:
+        raise CheckpointError(f"model {path} was fitted on {d}-dimensional codes but VAE {vae or meta['vae']} "
+                              f"encodes {encoder.vae_config.latent_dim}")
+
+    def shapes():
+        codes = jax.numpy.zeros((n, d))
+        mask = jax.numpy.ones(n, bool)
+        classifier = gp.fit(codes, jax.numpy.zeros(n), mask, jax.random.key(0), config)
+        return {"classifier": classifier,
+                "opening": gp.fit_opening(codes, jax.numpy.zeros(n), mask, classifier.q.model.prior.kernel, config)}
+
+    tree, meta = checkpoint.load(path, MODEL_KIND, jax.eval_shape(shapes))
+    tree = jax.tree.map(jax.numpy.asarray, tree)
+    return LGPSModel(encoder=encoder, classifier=tree["classifier"], opening=tree["opening"]), meta
+
+
+# ----------------------------------------------------------------------------------------------- inputs
+
+def _read_scene(rgb_path: str | Path, depth_path: str | Path):
+    """A :class:`Scene` without labels from an RGB image and a depth TIFF of the same size."""
+    from lgps_jax.data.readers import read_depth, read_rgb
+    from lgps_jax.data.scene import Scene
+
+    rgb, depth = read_rgb(Path(rgb_path)), read_depth(Path(depth_path))
+    if depth.shape != rgb.shape[:2]:
+        raise DataError(f"{depth_path}: depth is {depth.shape} but the image {rgb_path} is {rgb.shape[:2]}; "
+                        "expected the same size")
+    empty = np.zeros((0, 4, 2), np.float32)
+    return Scene(scene_id=Path(rgb_path).stem, object_id=None, rgb=rgb, depth=depth, positive_rects=empty,
+                 negative_rects=empty, path=Path(rgb_path))
+
+
+def _cornell_scene(root: str | Path, scene_id: str):
+    import warnings
+
+    from lgps_jax.data import load_cornell
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the loader's known NaN rectangles
+        return load_cornell(root, scene_ids=[scene_id])[0]
+
+
+def _candidate_config(backgrounds: str | None):
+    from lgps_jax.candidates import CandidateConfig
+
+    if backgrounds is not None and not Path(backgrounds).is_dir():
+        raise CommandError(f"--backgrounds {backgrounds}: folder not found; expected empty-table *.png images")
+    return CandidateConfig(background_dir=backgrounds)
+
+
+def _figure(width: float, height: float):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt, plt.figure(figsize=(width, height))
+
+
+# ----------------------------------------------------------------------------------------------- commands
+
+def cmd_label(args) -> int:
+    from lgps_jax.data.readers import read_rgb
+    from lgps_jax.labels import append_label, make_label
+
+    scene = Path(args.scene)
+    height, width = read_rgb(scene).shape[:2]  # the scene must exist and be an image
+    grasp = list(args.grasp) + ([args.height] if len(args.grasp) == 4 else [])
+    if len(grasp) != 5:
+        raise CommandError(f"--grasp {args.grasp}: expected 4 or 5 numbers X Y THETA OPENING [HEIGHT]")
+    if not (0 <= grasp[0] < width and 0 <= grasp[1] < height):
+        raise CommandError(f"--grasp centre ({grasp[0]}, {grasp[1]}) lies outside the {width}x{height} image {scene}")
+    label = make_label(scene.resolve(), grasp, args.positive, who=args.who)
+    append_label(args.store, label)
+    print(f"{args.store}: {'positive' if label.positive else 'negative'} label for {label.scene} at "
+          f"x={label.grasp[0]:.1f} y={label.grasp[1]:.1f} theta={label.grasp[2]:.3f} opening={label.grasp[3]:.1f}")
+    return 0
+
+
+def cmd_fit(args) -> int:
+    from lgps_jax import gp
+    from lgps_jax.labels import labels_by_scene, read_labels
+    from lgps_jax.select import fit_model, load_encoder
+
+    labels = read_labels(args.store)
+    if not labels:
+        raise CommandError(f"label store {args.store} is empty; add labels with `lgps label` first")
+    grouped = labels_by_scene(labels)
+    scenes = [_read_scene(path, _depth_next_to(path)) for path in grouped]
+    encoder = load_encoder(args.vae)
+    config = gp.GPConfig(steps=args.steps, num_inducing=args.inducing)
+    model = fit_model(encoder, scenes, [g for g, _ in grouped.values()], [p for _, p in grouped.values()], config,
+                      args.seed)
+    n_pos = sum(label.positive for label in labels)
+    save_model(args.out, model, args.vae, config, {"store": str(Path(args.store).resolve()), "scenes": len(scenes),
+                                                   "positives": n_pos, "negatives": len(labels) - n_pos})
+    print(f"{args.out}: fitted on {len(labels)} labels ({n_pos} positive) from {len(scenes)} scenes")
+    return 0
+
+
+def _depth_next_to(rgb_path: str) -> Path:
+    """Cornell's naming: ``pcdXXXXr.png`` -> ``pcdXXXXd.tiff``; otherwise ``<stem>_depth.tiff``."""
+    p = Path(rgb_path)
+    candidate = p.with_name(p.name[:-5] + "d.tiff") if p.name.endswith("r.png") else p.with_name(p.stem + "_depth.tiff")
+    if not candidate.is_file():
+        raise DataError(f"{rgb_path}: no depth image found next to it (looked for {candidate})")
+    return candidate
+
+
+def cmd_select(args) -> int:
+    from lgps_jax.select import select
+
+    scene = _read_scene(args.image, args.depth)
+    model, meta = load_model(args.model, args.vae)
+    sel = select(scene, model, _candidate_config(args.backgrounds), seed=args.seed)
+    x, y, theta, width, height = (float(v) for v in sel.grasp)
+    result = {"image": str(args.image), "x": x, "y": y, "theta": theta, "opening": width, "height": height,
+              "z": sel.z, "score": float(sel.scores[sel.index]), "candidate": sel.index,
+              "n_candidates": int(len(sel.candidates)), "model": str(args.model)}
+    out = Path(args.out) if args.out else Path(f"{scene.scene_id}_selection.png")
+    _draw_selection(scene.rgb, sel, out)
+    result["figure"] = str(out)
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(f"grasp x={x:.1f} y={y:.1f} theta={theta:.3f} rad opening={width:.1f} px height={height:.0f} px "
+              f"z={sel.z:.3f} (score {result['score']:.3f}, candidate {sel.index} of {len(sel.candidates)}); "
+              f"drawn in {out}")
+    return 0
+
+
+def _draw_selection(rgb, sel, out: Path) -> None:
+    from lgps_jax.labeling import draw_grasps
+
+    plt, fig = _figure(8, 6)
+    ax = fig.add_subplot()
+    ax.imshow(rgb)
+    sc = ax.scatter(sel.candidates[:, 0], sel.candidates[:, 1], c=sel.scores, s=6, cmap="viridis", vmin=0, vmax=1)
+    fig.colorbar(sc, ax=ax, label="P(expert chooses)")
+    draw_grasps(ax, sel.grasp[None], color="lime", linewidth=2.5)
+    ax.set_title(f"chosen grasp: score {sel.scores[sel.index]:.2f}")
+    ax.axis("off")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=100, bbox_inches="tight")
+    plt.close(fig)
+
+
+def cmd_candidates(args) -> int:
+    from lgps_jax.candidates import cornell_background_dir, generate
+    from lgps_jax.patches import PatchConfig, extract_patches, make_image7
+
+    if (args.rgb is None) != (args.depth is None):
+        raise CommandError("--rgb and --depth go together; give both or neither")
+    if args.rgb is not None:
+        scene = _read_scene(args.rgb, args.depth)
+        backgrounds = args.backgrounds
+    else:
+        scene = _cornell_scene(args.root, args.scene)
+        bg = cornell_background_dir(args.root)
+        backgrounds = args.backgrounds or (str(bg) if bg else None)
+    candidates = generate(scene.rgb, scene.depth, _candidate_config(backgrounds), seed=args.seed)
+    config = PatchConfig(size=args.patch_size, scale=args.scale)
+    pick = np.linspace(0, len(candidates) - 1, min(args.patches, len(candidates))).round().astype(int)
+    patches = np.asarray(extract_patches(make_image7(scene.rgb, scene.depth, config), candidates[pick], config))
+    out = Path(args.out) if args.out else Path(f"{scene.scene_id}_candidates.png")
+    _draw_candidates(scene, candidates, pick, patches, out)
+    print(f"{scene.scene_id}: {len(candidates)} candidates; {len(pick)} patches of {args.patch_size} px "
+          f"(RGB / depth / normals) drawn in {out}")
+    return 0
+
+
+def _draw_candidates(scene, candidates, pick, patches, out: Path) -> None:
+    from lgps_jax.labeling import as_grasps, draw_grasps
+
+    n = len(pick)
+    plt, fig = _figure(4 + 1.3 * n, 6)
+    grid = fig.add_gridspec(3, n + 3)
+    ax = fig.add_subplot(grid[:, :3])
+    ax.imshow(scene.rgb)
+    ax.scatter(candidates[:, 0], candidates[:, 1], s=3, c="yellow")
+    draw_grasps(ax, as_grasps(candidates[pick], 40.0), color="lime")
+    for j, i in enumerate(pick):
+        ax.annotate(str(j), candidates[i, :2], color="white", fontsize=7)
+    lo, hi = candidates[:, :2].min(0) - 60, candidates[:, :2].max(0) + 60  # zoom on the object
+    ax.set_xlim(max(lo[0], 0), min(hi[0], scene.rgb.shape[1])), ax.set_ylim(min(hi[1], scene.rgb.shape[0]), max(lo[1], 0))
+    ax.set_title(f"{scene.scene_id}: {len(candidates)} candidates")
+    ax.axis("off")
+    for j in range(n):
+        p = patches[j]
+        views = ((p[..., :3] + 1) / 2, p[..., 3], (p[..., 4:7] + 1) / 2)
+        for row, (view, name) in enumerate(zip(views, ("RGB", "depth", "normals"))):
+            a = fig.add_subplot(grid[row, 3 + j])
+            a.imshow(np.clip(view, 0, 1) if view.ndim == 3 else view, cmap=None if view.ndim == 3 else "gray")
+            a.set_xticks([]), a.set_yticks([])
+            if j == 0:
+                a.set_ylabel(name)
+            if row == 0:
+                a.set_title(str(j), fontsize=8)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=90, bbox_inches="tight")
+    plt.close(fig)
+
+
+def cmd_sweep(args) -> int:
+    try:
+        from experiments import cornell_sweep
+    except ImportError as e:
+        print(f"lgps sweep: error: experiments.cornell_sweep is not importable ({e}); run from the repository root",
+              file=sys.stderr)
+        return 2
+    argv = [a for a in args.sweep_args if a != "--"]
+    payload = cornell_sweep.main(argv)
+    print(json.dumps({k: {b: round(v["mean"], 1) for b, v in per.items()} for k, per in payload.items()
+                      if not k.startswith("_")}))
+    return 0
+
+
+def cmd_demo(args) -> int:
+    try:
+        from lgps_jax import demo
+    except ModuleNotFoundError as e:
+        if e.name != "lgps_jax.demo":
+            raise
+        print("lgps demo: error: the demo is not installed in this version (lgps_jax.demo is missing)", file=sys.stderr)
+        return 2
+    demo.main([a for a in args.demo_args if a != "--"])  # it prints and writes its own results
+    return 0
+
+
+# ----------------------------------------------------------------------------------------------- parser
+
+def build_parser() -> argparse.ArgumentParser:
+    from lgps_jax import gp
+
+    ap = argparse.ArgumentParser(prog="lgps", description="LGPS: learn a grasping expert's preferences from a "
+                                 "handful of labels.", epilog="`lgps COMMAND --help` for each command.")
+    sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("label", help="append a grasp label to a label store (JSON lines)",
+                       description="Append one positive or negative grasp label to a label store (lgps_jax.labels).")
+    p.add_argument("store", help="label store file (created if absent)")
+    p.add_argument("--scene", required=True, help="the scene's RGB image (Cornell: pcdXXXXr.png)")
+    p.add_argument("--grasp", required=True, type=float, nargs="+", metavar="V",
+                   help="X Y THETA OPENING [HEIGHT]: pixels, radians")
+    p.add_argument("--height", type=float, default=38.0, help="jaw height when --grasp gives 4 numbers (default 38)")
+    sign = p.add_mutually_exclusive_group(required=True)
+    sign.add_argument("--positive", action="store_true", help="the expert wants this grasp")
+    sign.add_argument("--negative", action="store_true", help="the expert rejects this grasp")
+    p.add_argument("--who", default="cli", help="who gives the label")
+    p.set_defaults(run=cmd_label)
+
+    p = sub.add_parser("fit", help="fit the preference GP from a label store and a VAE, save it",
+                       description="Fit LGPS's classifier and opening regressor on every label of a store.")
+    p.add_argument("store", help="label store file")
+    p.add_argument("--vae", required=True, help="VAE checkpoint (e.g. lgps_jax/assets/vae_cornell.msgpack)")
+    p.add_argument("--out", required=True, help="model file to write")
+    p.add_argument("--steps", type=int, default=gp.GPConfig.steps, help="Adam steps of the GP fit")
+    p.add_argument("--inducing", type=int, default=gp.GPConfig.num_inducing, help="inducing points")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(run=cmd_fit)
+
+    p = sub.add_parser("select", help="choose and draw the grasp the expert would choose on a new scene",
+                       description="Run the candidate generator and the fitted model on IMAGE + DEPTH.")
+    p.add_argument("image", help="RGB image (PNG)")
+    p.add_argument("depth", help="depth image (float TIFF, same size)")
+    p.add_argument("--model", required=True, help="model file written by `lgps fit`")
+    p.add_argument("--vae", default=None, help="VAE checkpoint (default: the one the model was fitted with)")
+    p.add_argument("--out", default=None, help="PNG to draw the choice in (default: <image>_selection.png)")
+    p.add_argument("--backgrounds", default=None, help="folder of empty-table images (MOG2 cue)")
+    p.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(run=cmd_select)
+
+    p = sub.add_parser("candidates", help="draw a scene's grasp candidates and a grid of their patches",
+                       description="Run the candidate generator and patch extraction on a Cornell scene "
+                       "(or --rgb/--depth files) and write a PNG.")
+    p.add_argument("--root", default=str(default_root()), help="Cornell dataset folder (default: %(default)s)")
+    p.add_argument("--scene", default="pcd0100", help="Cornell scene id (default: %(default)s)")
+    p.add_argument("--rgb", default=None, help="RGB image instead of a Cornell scene")
+    p.add_argument("--depth", default=None, help="depth TIFF going with --rgb")
+    p.add_argument("--backgrounds", default=None, help="folder of empty-table images (default: ROOT/backgrounds)")
+    p.add_argument("--patches", type=int, default=8, help="how many patches to show (default: %(default)s)")
+    p.add_argument("--patch-size", type=int, default=64, help="patch side in pixels (default: %(default)s)")
+    p.add_argument("--scale", type=float, default=2.0, help="image pixels per patch pixel (default: %(default)s)")
+    p.add_argument("--out", default=None, help="PNG to write (default: <scene>_candidates.png)")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(run=cmd_candidates)
+
+    p = sub.add_parser("sweep", help="the label-budget sweep (experiments.cornell_sweep)",
+                       description="Run experiments/cornell_sweep.py's main with the arguments after `--` "
+                       "(from the repository root).")
+    p.add_argument("sweep_args", nargs=argparse.REMAINDER, help="arguments for experiments.cornell_sweep")
+    p.set_defaults(run=cmd_sweep)
+
+    p = sub.add_parser("demo", help="the end-to-end demo (lgps_jax.demo)", description="Run lgps_jax.demo.main.")
+    p.add_argument("demo_args", nargs=argparse.REMAINDER, help="arguments for the demo")
+    p.set_defaults(run=cmd_demo)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Runs one ``lgps`` command; returns its exit code (0 success, 1 bad input, 2 usage)."""
+    import lgps_jax  # noqa: F401  (XLA flags before jax is imported by any command)
+
+    args = build_parser().parse_args(argv)
+    try:
+        return args.run(args)
+    except (DataError, NoObjectError, CheckpointError, LabelStoreError, CommandError, ValueError, OSError) as e:
+        print(f"lgps {args.command}: error: {e}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

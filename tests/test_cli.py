@@ -1,0 +1,241 @@
+"""The `lgps` command line: every command's success and its error paths, in-process and one subprocess smoke."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import tifffile
+
+from lgps_jax import cli
+from lgps_jax.candidates import CandidateConfig, cornell_background_dir, generate
+from lgps_jax.labels import read_labels
+from lgps_jax.patches import PatchConfig
+from lgps_jax.vae import VAEConfig, init_vae
+from lgps_jax.vae_training import save_model
+
+REPO = Path(__file__).resolve().parents[1]
+TINY = VAEConfig(patch_size=16, widths=(8, 16), hidden=32, latent_dim=4)
+
+
+def run(argv, capsys):
+    code = cli.main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+@pytest.fixture(scope="module")
+def vae(tmp_path_factory):
+    path = tmp_path_factory.mktemp("vae") / "tiny.msgpack"
+    save_model(path, init_vae(TINY)[1], TINY, PatchConfig(size=16, scale=8.0))
+    return path
+
+
+@pytest.fixture(scope="module")
+def scene_files(cornell_root, tmp_path_factory):
+    """Two Cornell scenes copied to a scratch folder (their rgb + depth)."""
+    folder = tmp_path_factory.mktemp("scenes")
+    for sid in ("pcd0100", "pcd0101"):
+        for suffix in ("r.png", "d.tiff"):
+            shutil.copy(cornell_root / "01" / f"{sid}{suffix}", folder)
+    return folder
+
+
+@pytest.fixture(scope="module")
+def fitted(scene_files, vae, tmp_path_factory):
+    """A store with labels on pcd0100 and a model fitted from it (through the CLI)."""
+    folder = tmp_path_factory.mktemp("model")
+    store, model = folder / "labels.jsonl", folder / "model.msgpack"
+    rgb = scene_files / "pcd0100r.png"
+    for i, (x, y, positive) in enumerate([(320, 250, True), (330, 240, True), (300, 200, False), (350, 280, False)]):
+        assert cli.main(["label", str(store), "--scene", str(rgb), "--grasp", str(x), str(y), str(0.3 * i), "35",
+                         "--positive" if positive else "--negative", "--who", "test"]) == 0
+    assert cli.main(["fit", str(store), "--vae", str(vae), "--out", str(model), "--steps", "30", "--inducing", "8"]) == 0
+    return store, model
+
+
+def test_every_command_has_help(capsys):
+    for command in ("label", "fit", "select", "candidates", "sweep", "demo"):
+        with pytest.raises(SystemExit) as e:
+            cli.main([command, "--help"])
+        assert e.value.code == 0
+        assert f"usage: lgps {command}" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as e:
+        cli.main([])
+    assert e.value.code == 2
+
+
+def test_label_appends_and_reports_bad_input(fitted, scene_files, tmp_path, capsys):
+    store, _ = fitted
+    labels = read_labels(store)
+    assert [label.positive for label in labels] == [True, True, False, False]
+    assert labels[2].grasp[:4] == pytest.approx((300.0, 200.0, 0.6, 35.0)) and labels[2].grasp[4] == 38.0
+    assert labels[0].scene == str((scene_files / "pcd0100r.png").resolve()) and labels[0].who == "test"
+    rgb = scene_files / "pcd0100r.png"
+    code, _, err = run(["label", store, "--scene", rgb, "--grasp", 320, 250, 0, 35, "--negative"], capsys)
+    assert code == 1 and "already labels this grasp" in err and "Traceback" not in err
+    code, _, err = run(["label", store, "--scene", tmp_path / "nope.png", "--grasp", 1, 2, 0, 35, "--positive"], capsys)
+    assert code == 1 and "nope.png: file not found" in err
+    code, _, err = run(["label", store, "--scene", rgb, "--grasp", 700, 2, 0, 35, "--positive"], capsys)
+    assert code == 1 and "outside the 640x480 image" in err
+    code, _, err = run(["label", store, "--scene", rgb, "--grasp", 1, 2, 0, "--positive"], capsys)
+    assert code == 1 and "expected 4 or 5 numbers" in err
+    bad = tmp_path / "bad.jsonl"
+    bad.write_text("{oops\n")
+    code, _, err = run(["label", bad, "--scene", rgb, "--grasp", 1, 2, 0, 35, "--positive"], capsys)
+    assert code == 1 and "line 1: not valid JSON" in err
+    assert len(read_labels(store)) == 4
+
+
+def test_fit_writes_a_loadable_model(fitted, vae):
+    _, model_path = fitted
+    model, meta = cli.load_model(model_path)
+    assert meta["n_labels"] == 4 and meta["positives"] == 2 and meta["scenes"] == 1
+    assert meta["vae"] == str(Path(vae).resolve())
+    assert model.opening.codes.shape == (4, TINY.latent_dim)
+    # The opening regressor was fitted on the two positives (35 px each): it predicts their opening.
+    assert float(model.opening.mean) == pytest.approx(35.0)
+
+
+def test_fit_errors(fitted, vae, tmp_path, capsys):
+    store, _ = fitted
+    out = tmp_path / "m.msgpack"
+    code, _, err = run(["fit", tmp_path / "none.jsonl", "--vae", vae, "--out", out], capsys)
+    assert code == 1 and "does not exist" in err
+    empty = tmp_path / "empty.jsonl"
+    empty.write_text("")
+    code, _, err = run(["fit", empty, "--vae", vae, "--out", out], capsys)
+    assert code == 1 and "is empty" in err
+    code, _, err = run(["fit", store, "--vae", tmp_path / "no_vae.msgpack", "--out", out], capsys)
+    assert code == 1 and "no_vae.msgpack does not exist" in err
+    corrupt = tmp_path / "corrupt.msgpack"
+    corrupt.write_bytes(b"\x00garbage")
+    code, _, err = run(["fit", store, "--vae", corrupt, "--out", out], capsys)
+    assert code == 1 and "corrupt" in err
+    assert not out.exists() and "Traceback" not in err
+
+
+def test_select_prints_json_and_draws(fitted, scene_files, tmp_path, capsys):
+    _, model = fitted
+    png = tmp_path / "sel.png"
+    code, out, err = run(["select", scene_files / "pcd0101r.png", scene_files / "pcd0101d.tiff", "--model", model,
+                          "--json", "--out", png], capsys)
+    assert code == 0, err
+    result = json.loads(out)
+    assert result["height"] == 38.0 and 0 <= result["score"] <= 1 and result["figure"] == str(png)
+    assert 0 <= result["x"] < 640 and 0 <= result["y"] < 480 and -np.pi / 2 <= result["theta"] < np.pi / 2
+    assert result["opening"] == pytest.approx(35.0, abs=1.0)  # the positives' opening
+    assert png.stat().st_size > 10_000
+    code, out, _ = run(["select", scene_files / "pcd0101r.png", scene_files / "pcd0101d.tiff", "--model", model,
+                        "--out", png], capsys)
+    assert code == 0 and out.startswith("grasp x=")
+
+
+def test_select_errors(fitted, scene_files, tmp_path, capsys):
+    _, model = fitted
+    rgb, depth = scene_files / "pcd0101r.png", scene_files / "pcd0101d.tiff"
+    d = tifffile.imread(depth)
+    nan = tmp_path / "nan.tiff"
+    d_nan = d.copy()
+    d_nan[10, 20] = np.nan
+    tifffile.imwrite(nan, d_nan)
+    small = tmp_path / "small.tiff"
+    tifffile.imwrite(small, d[:240, :320])
+    cases = [([rgb, nan], "non-finite values"), ([rgb, small], "expected the same size"),
+             ([tmp_path / "none.png", depth], "file not found"), ([depth, depth], "expected uint8 of shape (H, W, 3)")]
+    for files, message in cases:
+        code, _, err = run(["select", *files, "--model", model, "--out", tmp_path / "x.png"], capsys)
+        assert code == 1 and message in err and "Traceback" not in err, (files, err)
+    code, _, err = run(["select", rgb, depth, "--model", tmp_path / "none.msgpack"], capsys)
+    assert code == 1 and "does not exist" in err
+    code, _, err = run(["select", rgb, depth, "--model", model, "--backgrounds", tmp_path / "nobg"], capsys)
+    assert code == 1 and "--backgrounds" in err
+
+
+def test_candidates_draws_the_generator_output(cornell_root, tmp_path, capsys):
+    png = tmp_path / "c.png"
+    code, out, err = run(["candidates", "--root", cornell_root, "--scene", "pcd0100", "--out", png, "--patches", 4,
+                          "--patch-size", 32], capsys)
+    assert code == 0, err
+    bg = cornell_background_dir(cornell_root)
+    import warnings
+
+    from lgps_jax.data import load_cornell
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        scene = load_cornell(cornell_root, scene_ids=["pcd0100"])[0]
+    n = len(generate(scene.rgb, scene.depth, CandidateConfig(background_dir=str(bg)), seed=0))
+    # The generator's count can differ by a candidate or two between runs (OpenCV's MOG2/GrabCut threads).
+    reported = int(out.split(":")[1].split()[0])
+    assert abs(reported - n) <= max(2, n // 50) and n > 20, (reported, n)
+    assert "4 patches of 32 px" in out and png.stat().st_size > 10_000
+    code, _, err = run(["candidates", "--root", cornell_root, "--scene", "pcd9999"], capsys)
+    assert code == 1 and "pcd9999" in err and "not found" in err
+    code, _, err = run(["candidates", "--rgb", cornell_root / "01" / "pcd0100r.png"], capsys)
+    assert code == 1 and "--rgb and --depth go together" in err
+    code, _, err = run(["candidates", "--root", tmp_path / "nowhere"], capsys)
+    assert code == 1 and "folder not found" in err
+
+
+def _tiny_problem_file(path):
+    from lgps_jax.sweep import ALL, SweepProblem, save_problem
+
+    rng = np.random.default_rng(0)
+    s, c, d, r, t = 6, 5, 3, 2, 2
+    codes = rng.normal(size=(s, c, d)).astype(np.float32)
+    poses = np.zeros((s, c, 3), np.float32)
+    poses[..., 0], poses[..., 1] = 40 + 50 * np.arange(c), 100
+    positives = np.c_[poses[:, 0], np.full((s, 1), 40.0), np.full((s, 1), 38.0)][:, None].astype(np.float32)
+    label_codes = np.concatenate([codes[:, 0], codes[:, 1]])
+    problem = SweepProblem(
+        budgets=np.array([0, 4, ALL]), label_codes=label_codes, label_y=np.r_[np.ones(s), np.zeros(s)].astype(np.float32),
+        label_openings=np.full(2 * s, 40.0, np.float32), label_scene=np.r_[np.arange(s), np.arange(s)],
+        label_index=np.tile(np.arange(8), (3, r, 1)), label_mask=np.arange(8)[None, None] < np.array([0, 4, 8])[:, None, None]
+        * np.ones((1, r, 1), int), budget_size=np.array([[0, 0], [4, 4], [8, 8]]),
+        test_scenes=np.array([[4, 5], [4, 5]])[:, :t], cand_codes=codes, cand_poses=poses, cand_mask=np.ones((s, c), bool),
+        positives=positives, positives_mask=np.ones((s, 1), bool))
+    save_problem(problem, path)
+
+
+def test_sweep_runs_the_experiment_script(tmp_path, capsys, monkeypatch):
+    monkeypatch.syspath_prepend(str(REPO))
+    problem = tmp_path / "p.npz"
+    _tiny_problem_file(problem)
+    code, out, err = run(["sweep", "--", "--problem", problem, "--out", tmp_path, "--tag", "t", "--gp-steps", 20,
+                          "--inducing", 8, "--loop", "none", "--replicates", 2], capsys)
+    assert code == 0, err
+    summary = json.loads(out.strip().splitlines()[-1])
+    assert set(summary) == {"LGPS", "Ours-LR", "random"} and set(summary["LGPS"]) == {"0", "4", "all"}
+    saved = json.loads((tmp_path / "t_sweep.json").read_text())
+    assert saved["LGPS"]["all"]["mean"] == pytest.approx(summary["LGPS"]["all"], abs=0.05)
+    code, _, err = run(["sweep", "--", "--problem", tmp_path / "none.npz"], capsys)
+    assert code == 1 and "none.npz" in err and "Traceback" not in err
+
+
+def test_demo_is_dispatched_or_reported(capsys, monkeypatch):
+    if importlib.util.find_spec("lgps_jax.demo") is None:
+        code, _, err = run(["demo"], capsys)
+        assert code == 2 and "lgps_jax.demo is missing" in err
+    else:
+        import lgps_jax.demo
+
+        seen = []
+        monkeypatch.setattr(lgps_jax.demo, "main", lambda argv: seen.append(argv) or {})
+        assert run(["demo", "--", "--tiny"], capsys)[0] == 0
+        assert seen == [["--tiny"]]
+
+
+def test_console_script_smoke(tmp_path):
+    exe = shutil.which("lgps") or None
+    base = [exe] if exe else [sys.executable, "-m", "lgps_jax.cli"]
+    done = subprocess.run([*base, "label", str(tmp_path / "s.jsonl"), "--scene", str(tmp_path / "none.png"),
+                           "--grasp", "1", "2", "0", "30", "--positive"], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 1
+    assert "lgps label: error:" in done.stderr and "Traceback" not in done.stderr
+    assert subprocess.run([*base, "--help"], capture_output=True, text=True, timeout=120).returncode == 0
