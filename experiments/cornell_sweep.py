@@ -52,11 +52,16 @@ def build(args) -> tuple:
     # label_pool orders labels scene by scene, so concatenating per-scene codes keeps its order.
     label_codes = np.concatenate([c for c in label_codes_by_scene if len(c)])
     t_encode = time.perf_counter() - t0
+    print(f"encoded {sum(len(c) for c in cand_codes)} candidates and {len(label_codes)} labels in {t_encode:.1f} s",
+          flush=True)
     # Budgets run in steps up to the smallest replicate's pool; "all" takes each replicate's whole pool.
     smallest_pool = min(int(np.isin(pool.scene_index, object_split(scenes, args.seed + r).pool_indices).sum())
                         for r in range(args.replicates))
     largest = min(smallest_pool, args.max_budget)
-    budgets = list(range(0, largest + 1, args.budget_step)) + [ALL]
+    if args.budgets:
+        budgets = [ALL if b == "all" else int(b) for b in args.budgets.split(",")]
+    else:
+        budgets = list(range(0, largest + 1, args.budget_step)) + [ALL]
     problem = build_problem(scenes, candidates, cand_codes, label_codes, budgets, args.replicates, args.seed)
     scene_ids = [s.scene_id for s in scenes]
     return problem, scene_ids, {"encode_seconds": t_encode, "n_candidates": int(sum(len(c) for c in candidates)),
@@ -122,12 +127,14 @@ def main(argv=None):
     ap.add_argument("--save-problem", default=None)
     ap.add_argument("--replicates", type=int, default=5)
     ap.add_argument("--budget-step", type=int, default=10)
+    ap.add_argument("--budgets", default=None, help="explicit comma-separated budgets, e.g. 0,10,20,40,all")
     ap.add_argument("--max-budget", type=int, default=10**9)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--gp-steps", type=int, default=gp.GPConfig.steps)
     ap.add_argument("--inducing", type=int, default=gp.GPConfig.num_inducing)
     ap.add_argument("--loop", choices=("lgps", "all", "none"), default="lgps",
                     help="which methods also run as a Python loop for the speed ratio")
+    ap.add_argument("--methods", default="LGPS,Ours-LR,random")
     ap.add_argument("--out", default=str(REPO / "experiments" / "results"))
     ap.add_argument("--tag", default="cornell")
     args = ap.parse_args(argv)
@@ -147,6 +154,7 @@ def main(argv=None):
     gp_config = gp.GPConfig(steps=args.gp_steps, num_inducing=args.inducing)
     methods = {"LGPS": lgps_method(gp_config), "Ours-LR": logreg_method(LogRegConfig(), gp_config),
                "random": random_method(gp_config)}
+    methods = {k: v for k, v in methods.items() if k in args.methods.split(",")}
     summary, timings, results = {}, {}, {}
     for name, method in methods.items():
         _, first = timed(run_sweep, method, problem, args.seed)

@@ -394,9 +394,13 @@ def contact_sheet(trial: Trial, method: str, path: Path, columns: int = 7, crop:
         raise OSError(f"{path}: could not be written")
 
 
-def write_video(scene: SimScene, data0: mujoco.MjData, controls: np.ndarray, path: Path, every: int = 4,
+def write_video(scene: SimScene, data0: mujoco.MjData, controls: np.ndarray, path: Path, every: int = 8,
                 size=(480, 640)) -> int:
-    """MP4 of one execution ``controls (T, nu)`` from ``data0`` seen from the side, robot shown; returns frames."""
+    """MP4 of one execution ``controls (T, nu)`` from ``data0`` seen from the side, robot shown; returns frames.
+
+    One frame every ``every`` steps, played in real time; shadows and reflections off (3x faster in
+    software rendering: ~55 ms a frame on a 2-core CPU).
+    """
     import cv2
 
     qpos = rollout_c(scene.model, data0, np.asarray(controls)[None])[0]
@@ -414,6 +418,8 @@ def write_video(scene: SimScene, data0: mujoco.MjData, controls: np.ndarray, pat
             data.qpos[:] = q
             mujoco.mj_forward(scene.model, data)
             renderer.update_scene(data, camera=camera)
+            for flag in (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION):
+                renderer.scene.flags[flag] = 0
             writer.write(renderer.render()[..., ::-1])
             n += 1
     writer.release()

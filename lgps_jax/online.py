@@ -208,7 +208,7 @@ def _test_score(classifier, opening, p, tests, key):
     return jnp.mean(jax.vmap(rectangle_match)(grasps, p["positives"][tests], p["positives_mask"][tests]))
 
 
-def _session(p, stream, tests, key, config: OnlineConfig):
+def _session(p, stream, tests, key, active, config: OnlineConfig):
     """One session over ``stream (S,)`` scene indices (-1 = skip), scored on ``tests (T,)``."""
     cap = 3 * stream.shape[0]  # at most a correction (2) and a query (1) per scene
     d = p["cand_codes"].shape[-1]
@@ -244,10 +244,10 @@ def _session(p, stream, tests, key, config: OnlineConfig):
         pos = jax.random.categorical(k_pos, jnp.where(p["positives_mask"][s], 0.0, -jnp.inf))
         buf, count = push(buf, count, wrong & p["positives_mask"][s].any(), p["positive_codes"][s, pos], 1.0,
                           p["positives"][s, pos, 3])
-        if config.active:
-            ask_valid = valid & (jnp.arange(codes.shape[0]) != index)
-            ask = jnp.argmax(jnp.where(ask_valid, bald(mean, var), -jnp.inf))
-            buf, count = push(buf, count, live & ask_valid.any(), codes[ask], right[ask].astype(jnp.float32), widths[ask])
+        ask_valid = valid & (jnp.arange(codes.shape[0]) != index)
+        ask = jnp.argmax(jnp.where(ask_valid, bald(mean, var), -jnp.inf))
+        buf, count = push(buf, count, active & live & ask_valid.any(), codes[ask], right[ask].astype(jnp.float32),
+                          widths[ask])
 
         def update(model):
             model = refit(model, buf["codes"], buf["y"], buf["mask"], gcfg, config.refit_steps)
@@ -268,8 +268,8 @@ def _session(p, stream, tests, key, config: OnlineConfig):
 
 
 @partial(jax.jit, static_argnames="config")
-def _sessions(arrays, streams, tests, keys, config: OnlineConfig):
-    return jax.vmap(partial(_session, arrays, config=config))(streams, tests, keys)
+def _sessions(arrays, streams, tests, keys, active, config: OnlineConfig):
+    return jax.vmap(partial(_session, arrays, config=config), in_axes=(0, 0, 0, None))(streams, tests, keys, active)
 
 
 def run_sessions(problem: OnlineProblem, streams, tests, config: OnlineConfig = OnlineConfig(),
@@ -291,5 +291,7 @@ def run_sessions(problem: OnlineProblem, streams, tests, config: OnlineConfig = 
         raise ValueError(f"run_sessions: a stream of {streams.shape[1]} scenes needs {3 * streams.shape[1]} label "
                          f"slots but GPConfig.num_inducing = {config.gp.num_inducing}; raise it")
     keys = jax.random.split(jax.random.key(seed), len(streams))
-    out = _sessions(_arrays(problem), jnp.asarray(streams), jnp.asarray(tests), keys, config)
+    # ``active`` travels as an array, so both modes share one compiled session.
+    out = _sessions(_arrays(problem), jnp.asarray(streams), jnp.asarray(tests), keys, jnp.asarray(config.active),
+                    dataclasses.replace(config, active=False))
     return SessionTrace(*(np.asarray(x) for x in out))

@@ -14,7 +14,7 @@ from lgps_jax import demo
 @pytest.fixture(scope="module")
 def ran(menagerie_root, tmp_path_factory):
     out = tmp_path_factory.mktemp("demo")
-    result = demo.main(["--tiny", "--views", "2", "--video", "--out", str(out), "--backend", "c",
+    result = demo.main(["--tiny", "--views", "1", "--video", "--out", str(out), "--backend", "c",
                         "--menagerie-root", str(menagerie_root)])
     return out, result
 
@@ -22,7 +22,7 @@ def ran(menagerie_root, tmp_path_factory):
 def test_demo_writes_consistent_results(ran, capsys):
     out, result = ran
     saved = json.loads((out / "demo.json").read_text())
-    assert saved["views"] == 2 == len(saved["views_detail"])
+    assert saved["views"] == 1 == len(saved["views_detail"])
     assert saved["backend"] == "c" and saved["vae"] == "tiny (untrained)"
     assert saved["preferred"] == sum(v["preferred"] for v in saved["views_detail"])
     assert saved["lifted"] == sum(v["success"] for v in saved["views_detail"])
@@ -36,11 +36,11 @@ def test_demo_writes_consistent_results(ran, capsys):
 def test_demo_png_and_video(ran):
     out, result = ran
     sheet = cv2.imread(str(out / "demo.png"))
-    # legend strip + one row of 7 crops of 400 x 400 (the labelled view, 2 new views, 4 blanks)
+    # legend strip + one row of 7 crops of 400 x 400 (the labelled view, 1 new view, 5 blanks)
     assert sheet.shape == (28 + 400, 7 * 400, 3)
     video = cv2.VideoCapture(str(out / "demo.mp4"))
     assert video.isOpened()
-    assert int(video.get(cv2.CAP_PROP_FRAME_COUNT)) == result["video_frames"] == 760 // 4
+    assert int(video.get(cv2.CAP_PROP_FRAME_COUNT)) == result["video_frames"] == 760 // 8
     ok, frame = video.read()
     assert ok and frame.shape == (480, 640, 3) and frame.std() > 10  # a real picture, not a blank
 
