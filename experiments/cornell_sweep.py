@@ -135,6 +135,7 @@ def main(argv=None):
     ap.add_argument("--loop", choices=("lgps", "all", "none"), default="lgps",
                     help="which methods also run as a Python loop for the speed ratio")
     ap.add_argument("--methods", default="LGPS,Ours-LR,random")
+    ap.add_argument("--steady", action="store_true", help="time a second call of each (compile excluded)")
     ap.add_argument("--out", default=str(REPO / "experiments" / "results"))
     ap.add_argument("--tag", default="cornell")
     args = ap.parse_args(argv)
@@ -157,19 +158,22 @@ def main(argv=None):
     methods = {k: v for k, v in methods.items() if k in args.methods.split(",")}
     summary, timings, results = {}, {}, {}
     for name, method in methods.items():
-        _, first = timed(run_sweep, method, problem, args.seed)
-        result, steady = timed(run_sweep, method, problem, args.seed)
-        timings[name] = {"sweep_first_call_seconds": first, "sweep_seconds": steady,
+        # Timed calls include compilation (one program for the sweep, one for the loop's single fit);
+        # --steady repeats each call so the figures exclude it.
+        result, seconds = timed(run_sweep, method, problem, args.seed)
+        if args.steady:
+            result, seconds = timed(run_sweep, method, problem, args.seed)
+        timings[name] = {"sweep_seconds": seconds, "includes_compile": not args.steady,
                          "fits": int(problem.label_index.shape[0] * problem.label_index.shape[1])}
         if args.loop == "all" or (args.loop == "lgps" and name == "LGPS"):
-            _, loop_first = timed(run_loop, method, problem, args.seed)
-            loop, loop_steady = timed(run_loop, method, problem, args.seed)
-            timings[name].update(loop_first_call_seconds=loop_first, loop_seconds=loop_steady,
-                                 speedup=loop_steady / steady,
+            loop, loop_seconds = timed(run_loop, method, problem, args.seed)
+            if args.steady:
+                loop, loop_seconds = timed(run_loop, method, problem, args.seed)
+            timings[name].update(loop_seconds=loop_seconds, speedup=loop_seconds / seconds,
                                  loop_matches_sweep=bool((loop.correct == result.correct).mean() > 0.99))
         summary[name], results[name] = summarise(problem, result), result
         row = {k: round(summary[name][k]["mean"], 1) for k in ("0", "10", "20", "40", "80", "160", "320", "all") if k in summary[name]}
-        print(f"{name:8s} {row}  sweep {steady:.2f}s" + (f", loop {timings[name]['loop_seconds']:.2f}s "
+        print(f"{name:8s} {row}  sweep {seconds:.2f}s" + (f", loop {timings[name]['loop_seconds']:.2f}s "
               f"(x{timings[name]['speedup']:.1f})" if "loop_seconds" in timings[name] else ""), flush=True)
 
     out = Path(args.out)

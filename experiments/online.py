@@ -113,6 +113,8 @@ def main(argv=None) -> dict:
     t = time.perf_counter()
     offline = run_sweep(lgps_method(gp_config), problem, args.seed)
     timings["offline_seconds"] = time.perf_counter() - t
+    print(f"offline sweep: {problem.label_index.shape[0]} budgets x {args.replicates} replicates in "
+          f"{timings['offline_seconds']:.0f} s", flush=True)
     per_rep = offline.correct.mean(axis=2) * 100  # (B, R)
     results["offline (random labels)"] = {"labels": problem.budget_size.mean(axis=1).tolist(),
                                           "score_mean": per_rep.mean(axis=1).tolist(),
@@ -132,6 +134,7 @@ def main(argv=None) -> dict:
         t = time.perf_counter()
         trace = online.run_sessions(problem_online, streams, problem.test_scenes, config, args.seed)
         timings[f"{name}_seconds"] = time.perf_counter() - t
+        print(f"{name}: {args.replicates} sessions of {length} scenes in {timings[f'{name}_seconds']:.0f} s", flush=True)
         top = int(trace.n_labels[:, -1].min())  # every replicate has a score up to here
         grid = np.arange(0, top + 1)
         curve = step_curve(trace.n_labels, trace.test_score * 100, grid)
