@@ -79,3 +79,18 @@ def machine_info() -> dict:
         "devices": [d.device_kind for d in devices],
         "versions": versions,
     }
+
+
+def finish_percent_plot(fig, ax, path, xlabel: str, ylabel: str, title: str) -> None:
+    """Labels, 0-100 % axis, grid and legend of a score-vs-labels figure, saved to ``path``."""
+    import matplotlib.pyplot as plt
+
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize=9)
+    ax.set_ylim(0, 100)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

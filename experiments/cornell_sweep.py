@@ -27,7 +27,7 @@ import lgps_jax  # noqa: F401  (XLA flags before jax)
 import jax
 import numpy as np
 
-from experiments._common import REPO, load_scenes, machine_info, scene_candidates
+from experiments._common import REPO, finish_percent_plot, load_scenes, machine_info, scene_candidates
 from lgps_jax import gp
 from lgps_jax.data import label_pool, object_split
 from lgps_jax.encoding import encode_scene_grasps
@@ -105,16 +105,9 @@ def plot(summary: dict, problem, path: Path):
     markers = iter("o^sv")
     for name, pts in PAPER.items():
         ax.scatter(*zip(*pts), marker=next(markers), color="k", zorder=5, s=28, label=name)
-    ax.set_xlabel("number of labels")
-    ax.set_ylabel("test scenes right (rectangle metric, %)")
-    ax.set_title(f"Cornell folder 01: {problem.test_scenes.shape[1]} test scenes (one per object), "
-                 f"{problem.test_scenes.shape[0]} replicates")
-    ax.set_ylim(0, 100)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="lower right")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    finish_percent_plot(fig, ax, path, "number of labels", "test scenes right (rectangle metric, %)",
+                        f"Cornell folder 01: {problem.test_scenes.shape[1]} test scenes (one per object), "
+                        f"{problem.test_scenes.shape[0]} replicates")
 
 
 def main(argv=None):

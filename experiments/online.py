@@ -26,7 +26,7 @@ from pathlib import Path
 import lgps_jax  # noqa: F401  (XLA flags before jax)
 import numpy as np
 
-from experiments._common import REPO, load_scenes, machine_info, scene_candidates
+from experiments._common import REPO, finish_percent_plot, load_scenes, machine_info, scene_candidates
 from lgps_jax import gp, online
 from lgps_jax.data import label_pool, object_split
 from lgps_jax.encoding import encode_scene_grasps
@@ -69,15 +69,7 @@ def plot(results: dict, level: float, path: Path, title: str):
         line, = ax.plot(x, m, label=name, lw=1.8, marker="o" if name.startswith("offline") else None, ms=3)
         ax.fill_between(x, m - s, m + s, color=line.get_color(), alpha=0.15)
     ax.axhline(level, color="k", ls=":", lw=1, label="80% of offline (all labels)")
-    ax.set_xlabel("labels the expert gave")
-    ax.set_ylabel("test scenes right (rectangle metric, %)")
-    ax.set_title(title, fontsize=9)
-    ax.set_ylim(0, 100)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="lower right")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    finish_percent_plot(fig, ax, path, "labels the expert gave", "test scenes right (rectangle metric, %)", title)
 
 
 def main(argv=None) -> dict:

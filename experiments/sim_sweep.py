@@ -32,7 +32,7 @@ import lgps_jax.sim  # noqa: F401  (MUJOCO_GL before mujoco)  # isort: skip
 import cv2
 import numpy as np
 
-from experiments._common import REPO, load_scenes, machine_info, scene_candidates
+from experiments._common import REPO, finish_percent_plot, load_scenes, machine_info, scene_candidates
 from experiments.cornell_sweep import budget_key, summarise, timed
 from lgps_jax import gp
 from lgps_jax.candidates import CandidateConfig, segment
@@ -87,15 +87,7 @@ def plot(summary: dict, path: Path, title: str) -> None:
             ax.fill_between(xs, mean - std, mean + std, color=colour, alpha=0.1)
     for marker, (name, pts) in zip("o^s", PAPER.items()):
         ax.scatter(*zip(*pts), marker=marker, color="k", zorder=5, s=28, label=name)
-    ax.set_xlabel("number of labels")
-    ax.set_ylabel("test scenes right (%)")
-    ax.set_title(title, fontsize=9)
-    ax.set_ylim(0, 100)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="lower right")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    finish_percent_plot(fig, ax, path, "number of labels", "test scenes right (%)", title)
 
 
 def main(argv=None):

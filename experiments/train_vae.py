@@ -18,7 +18,6 @@ import time
 from pathlib import Path
 
 import lgps_jax  # noqa: F401  (XLA flags before jax)
-import jax
 import jax.numpy as jnp
 import numpy as np
 

@@ -20,7 +20,6 @@ baselines (``config.vmap_runs``; XLA:CPU makes grouped convolutions of a vmap ov
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 from collections.abc import Sequence
 from typing import NamedTuple
