@@ -89,6 +89,25 @@ def summarise(problem, result) -> dict:
     return out
 
 
+def write_predictions(path: Path, problem, results: dict, scene_names, extra=None) -> None:
+    """One JSON line per (method, budget, replicate, test scene): exactly the grasp that was scored.
+
+    ``scene_names[i]`` names scene i (its index when ``None``); ``extra(name, b, r, t)`` may add fields.
+    """
+    with open(path, "w") as f:
+        for name, result in results.items():
+            for b in range(len(problem.budgets)):
+                for r in range(problem.test_scenes.shape[0]):
+                    for t, scene in enumerate(problem.test_scenes[r]):
+                        x, y, theta, width, height = (float(v) for v in result.grasps[b, r, t])
+                        row = {"method": name, "budget": budget_key(problem, b),
+                               "n_labels": int(problem.budget_size[b, r]), "replicate": r,
+                               "scene": scene_names[scene] if scene_names else int(scene),
+                               "x": x, "y": y, "theta": theta, "width": width, "height": height,
+                               "score": float(result.scores[b, r, t]), "correct": bool(result.correct[b, r, t])}
+                        f.write(json.dumps({**row, **(extra(name, b, r, t) if extra else {})}) + "\n")
+
+
 def plot(summary: dict, problem, path: Path):
     import matplotlib
 
@@ -175,18 +194,8 @@ def main(argv=None):
                                     "replicates": args.replicates, "seed": args.seed, **info,
                                     "test_scenes": problem.test_scenes.tolist()}}
     (out / f"{args.tag}_sweep.json").write_text(json.dumps(payload, indent=1))
-    with open(out / f"{args.tag}_predictions.jsonl", "w") as f:
-        for name, result in results.items():
-            for b in range(len(problem.budgets)):
-                for r in range(problem.test_scenes.shape[0]):
-                    for t, scene in enumerate(problem.test_scenes[r]):
-                        x, y, theta, width, height = (float(v) for v in result.grasps[b, r, t])
-                        f.write(json.dumps({"method": name, "budget": budget_key(problem, b),
-                                            "n_labels": int(problem.budget_size[b, r]), "replicate": r,
-                                            "scene": str(scene_ids[scene]) if scene_ids else int(scene),
-                                            "x": x, "y": y, "theta": theta, "width": width, "height": height,
-                                            "score": float(result.scores[b, r, t]),
-                                            "correct": bool(result.correct[b, r, t])}) + "\n")
+    names = [str(scene_ids[i]) for i in range(len(scene_ids))] if scene_ids else None
+    write_predictions(out / f"{args.tag}_predictions.jsonl", problem, results, names)
     plot(summary, problem, out / f"{args.tag}_sweep.png")
     return payload
 

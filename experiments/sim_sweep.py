@@ -33,7 +33,7 @@ import cv2
 import numpy as np
 
 from experiments._common import REPO, finish_percent_plot, load_scenes, machine_info, scene_candidates
-from experiments.cornell_sweep import budget_key, summarise, timed
+from experiments.cornell_sweep import summarise, timed, write_predictions
 from lgps_jax import gp
 from lgps_jax.candidates import CandidateConfig, segment
 from lgps_jax.data import label_pool, object_split
@@ -167,20 +167,9 @@ def main(argv=None):
                                     "part_tolerance_px": tol, "test_scenes": problem.test_scenes.tolist(),
                                     "root": str(args.root)}}
     (out / f"{args.tag}_sweep.json").write_text(json.dumps(payload, indent=1))
-    with open(out / f"{args.tag}_predictions.jsonl", "w") as f:
-        for name, result in results.items():
-            for b in range(len(problem.budgets)):
-                for r in range(problem.test_scenes.shape[0]):
-                    for t, s in enumerate(problem.test_scenes[r]):
-                        x, y, theta, width, height = (float(v) for v in result.grasps[b, r, t])
-                        f.write(json.dumps({"method": name, "budget": budget_key(problem, b),
-                                            "n_labels": int(problem.budget_size[b, r]), "replicate": r,
-                                            "scene": scenes[s].scene_id, "x": x, "y": y, "theta": theta,
-                                            "width": width, "height": height,
-                                            "score": float(result.scores[b, r, t]),
-                                            "correct": bool(result.correct[b, r, t]),
-                                            "on_rule": bool(rule_ok[name][b, r, t]),
-                                            "part": int(rule_part[name][b, r, t])}) + "\n")
+    write_predictions(out / f"{args.tag}_predictions.jsonl", problem, results, [sc.scene_id for sc in scenes],
+                      lambda name, b, r, t: {"on_rule": bool(rule_ok[name][b, r, t]),
+                                             "part": int(rule_part[name][b, r, t])})
     plot(summary, out / f"{args.tag}_sweep.png", f"simulated dataset: {problem.test_scenes.shape[1]} test scenes "
          f"(one per object), {problem.test_scenes.shape[0]} replicates, VAE {Path(vae).name}")
     return payload
