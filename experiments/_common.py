@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import platform
 import warnings
 import zlib
@@ -24,6 +25,35 @@ def load_scenes(root: str | Path | None = None, pack: str | Path | None = None):
         # The two NaN rectangles of folder 01 are reported once by the loader's own tests.
         warnings.simplefilter("ignore")
         return load_cornell(root or DEFAULT_CORNELL)
+
+
+def scene_parts(scene) -> tuple[np.ndarray, dict]:
+    """The part image ``(H, W)`` (-1 = background) and the sim JSON of a simulated scene."""
+    import cv2
+
+    folder, sid = Path(scene.path).parent, scene.scene_id
+    parts = cv2.imread(str(folder / f"{sid}parts.png"), cv2.IMREAD_UNCHANGED)
+    if parts is None:
+        raise FileNotFoundError(f"{folder / f'{sid}parts.png'}: missing or unreadable; expected a simulated dataset "
+                                "written by lgps_jax.sim.write_dataset")
+    return parts.astype(np.int16) - 1, json.loads((folder / f"{sid}sim.json").read_text())
+
+
+def sim_camera(scenes):
+    """The ``lgps_jax.sim.Camera`` of a simulated dataset (from its scenes' sim JSON); None for Cornell.
+
+    A simulated scene is one with ``<id>sim.json`` beside its RGB; a dataset mixing both kinds is an error.
+    """
+    from lgps_jax.sim.camera import Camera
+
+    sim = [(Path(s.path).parent / f"{s.scene_id}sim.json").is_file() for s in scenes]
+    if not any(sim):
+        return None
+    if not all(sim):
+        cornell = [s.scene_id for s, k in zip(scenes, sim) if not k]
+        raise ValueError(f"{Path(scenes[0].path).parent}: scenes {cornell[:5]}{'...' if len(cornell) > 5 else ''} "
+                         f"have no sim.json but {sum(sim)} others do; expected a Cornell or a simulated dataset, not both")
+    return Camera.from_dict(scene_parts(scenes[0])[1]["camera"])
 
 
 def scene_seed(scene_id: str) -> int:

@@ -1,7 +1,13 @@
-"""Online "correct me only when I am wrong" learning on Cornell vs the offline label-budget sweep.
+"""Online "correct me only when I am wrong" learning vs the offline label-budget sweep, on Cornell or sim.
 
-    python -m experiments.online                        # committed VAE, 5 replicates
+    python -m experiments.online                        # Cornell, committed VAE, 5 replicates
     python -m experiments.online --replicates 2 --budget-step 40   # quicker
+    python -m experiments.online --root /tmp/simds --vae experiments/cache/vae_sim_cpu_small.msgpack
+
+The dataset's kind comes from its files (``experiments._common.sim_camera``): a simulated one
+(``experiments/make_sim_dataset.py``) is read as ``experiments/sim_sweep.py`` reads it -- the
+generator's defaults, the VAE ``lgps_jax.demo.default_vae()`` with the sim camera's pixel size --
+and its expert is the objects' rule: its positives are the rule's labels of each scene.
 
 Modes, on the same object-wise splits (one test scene per object, seed + r) and the same codes:
 (a) offline: random labels from the pool scenes (``lgps_jax.sweep``, the paper's protocol);
@@ -10,8 +16,9 @@ Modes, on the same object-wise splits (one test scene per object, seed + r) and 
 (c) corrections + active: also one BALD query per scene (``lgps_jax.online``).
 Every candidate and label is encoded once; the rest is GP work on codes (one vmapped call per mode).
 
-Writes ``experiments/results/online.json`` ({mode: {"labels", "score_mean", "score_std"}} + ``_meta``:
-machine, timings, the 80%-level check) and ``online.png``.
+Writes ``experiments/results/online.json`` (``online_sim.json`` on a simulated dataset; ``--tag``)
+({mode: {"labels", "score_mean", "score_std"}} + ``_meta``: machine, timings, the 80%-level check)
+and the PNG of the same name.
 """
 
 from __future__ import annotations
@@ -26,14 +33,17 @@ from pathlib import Path
 import lgps_jax  # noqa: F401  (XLA flags before jax)
 import numpy as np
 
-from experiments._common import REPO, finish_percent_plot, load_scenes, machine_info, scene_candidates
+from experiments._common import (DEFAULT_CORNELL, REPO, finish_percent_plot, load_scenes, machine_info,
+                                 scene_candidates, sim_camera)
 from lgps_jax import gp, online
 from lgps_jax.data import label_pool, object_split
+from lgps_jax.demo import default_vae, for_camera, tiny_encoder
 from lgps_jax.encoding import encode_scene_grasps
-from lgps_jax.patches import PatchConfig
 from lgps_jax.select import DEFAULT_VAE, Encoder, load_encoder
 from lgps_jax.sweep import ALL, build_problem, lgps_method, run_sweep
-from lgps_jax.vae import VAEConfig, init_vae
+
+# Per dataset kind: candidate cache, offline budget step, output name.
+DEFAULTS = {"cornell": ("cornell_candidates.npz", 20, "online"), "sim": ("sim_candidates.npz", 4, "online_sim")}
 
 
 def encoder_for(path: str) -> tuple[Encoder, str]:
@@ -41,9 +51,7 @@ def encoder_for(path: str) -> tuple[Encoder, str]:
     if Path(path).is_file():
         return load_encoder(path), str(path)
     warnings.warn(f"{path} not found: using a tiny UNTRAINED encoder; the figures are not LGPS's")
-    tiny = VAEConfig(patch_size=16, widths=(8, 16), hidden=32, latent_dim=4)
-    return Encoder(params=init_vae(tiny)[1], vae_config=tiny, patch_config=PatchConfig(size=16, scale=8.0)), \
-        "tiny untrained encoder (committed VAE missing)"
+    return tiny_encoder(), f"tiny untrained encoder ({path} missing)"
 
 
 def step_curve(n_labels: np.ndarray, score: np.ndarray, grid: np.ndarray) -> np.ndarray:
@@ -74,29 +82,49 @@ def plot(results: dict, level: float, path: Path, title: str):
 
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--root", default=str(REPO.parent / "shared" / "data" / "cornell"))
-    ap.add_argument("--candidates", default=str(REPO / "experiments" / "cache" / "cornell_candidates.npz"))
-    ap.add_argument("--vae", default=str(DEFAULT_VAE))
+    ap.add_argument("--root", default=str(DEFAULT_CORNELL),
+                    help="Cornell data, or a simulated dataset (experiments/make_sim_dataset.py)")
+    ap.add_argument("--candidates", default=None,
+                    help="candidate cache (default: experiments/cache/cornell_candidates.npz, or sim_candidates.npz)")
+    ap.add_argument("--vae", default=None,
+                    help=f"trained VAE (default: {DEFAULT_VAE.name}; on a simulated dataset lgps_jax.demo.default_vae())")
+    ap.add_argument("--tiny", action="store_true", help="untrained 16-px encoder (smoke test)")
     ap.add_argument("--replicates", type=int, default=5)
-    ap.add_argument("--budget-step", type=int, default=20)
+    ap.add_argument("--budget-step", type=int, default=None,
+                    help="offline budgets 0, step, 2 step, ... and the whole pool (default: 20 on Cornell, 4 on sim)")
+    ap.add_argument("--max-budget", type=int, default=None,
+                    help="stepped offline budgets stop here (default: the smallest pool); the whole pool is always run")
     ap.add_argument("--gp-steps", type=int, default=gp.GPConfig.steps)
     ap.add_argument("--refit-steps", type=int, default=online.OnlineConfig.refit_steps)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default=str(REPO / "experiments" / "results"))
-    ap.add_argument("--tag", default="online")
+    ap.add_argument("--tag", default=None, help="output name (default: online on Cornell, online_sim on sim)")
     args = ap.parse_args(argv)
+    if args.budget_step is not None and args.budget_step < 1:
+        ap.error(f"--budget-step {args.budget_step}: expected at least 1")
 
     t0 = time.perf_counter()
     scenes = load_scenes(args.root)
-    candidates = scene_candidates(scenes, args.candidates, args.root)
-    encoder, encoder_name = encoder_for(args.vae)
+    camera = sim_camera(scenes)
+    kind = "cornell" if camera is None else "sim"
+    cache, budget_step, tag = DEFAULTS[kind]
+    budget_step = budget_step if args.budget_step is None else args.budget_step
+    tag = args.tag or tag
+    candidates = scene_candidates(scenes, args.candidates or REPO / "experiments" / "cache" / cache, args.root)
+    if args.tiny:
+        encoder, encoder_name = tiny_encoder(), "tiny (untrained)"
+    else:
+        encoder, encoder_name = encoder_for(args.vae or str(DEFAULT_VAE if camera is None else default_vae()))
+    if camera is not None:
+        encoder = for_camera(encoder, camera)
     cand_codes = encode_scene_grasps(encoder, scenes, candidates)
     pool = label_pool(scenes, np.arange(len(scenes)))
     label_codes = np.concatenate([c for c in encode_scene_grasps(
         encoder, scenes, [pool.grasps[pool.scene_index == i] for i in range(len(scenes))]) if len(c)])
     smallest_pool = min(int(np.isin(pool.scene_index, object_split(scenes, args.seed + r).pool_indices).sum())
                         for r in range(args.replicates))
-    budgets = list(range(0, smallest_pool + 1, args.budget_step)) + [ALL]
+    top = smallest_pool if args.max_budget is None else min(args.max_budget, smallest_pool)
+    budgets = list(range(0, top + 1, budget_step)) + [ALL]
     problem = build_problem(scenes, candidates, cand_codes, label_codes, budgets, args.replicates, args.seed)
     t_encode = time.perf_counter() - t0
 
@@ -144,15 +172,17 @@ def main(argv=None) -> dict:
         target[name] = first_reaching(r["labels"], r["score_mean"], level)
     if target["offline_labels"] and target["corrections"] is not None:
         target["corrections_ratio"] = target["corrections"] / target["offline_labels"]
-    meta = {"machine": machine_info(), "timings": timings, "encoder": encoder_name, "replicates": args.replicates,
-            "gp_config": dataclasses.asdict(gp_config), "refit_steps": args.refit_steps, "seed": args.seed,
+    meta = {"machine": machine_info(), "dataset": kind, "root": str(args.root), "n_scenes": len(scenes),
+            "timings": timings, "encoder": encoder_name, "replicates": args.replicates, "budget_step": budget_step,
+            "budgets": budgets, "gp_config": dataclasses.asdict(gp_config), "refit_steps": args.refit_steps, "seed": args.seed,
             "stream_length": length, "target_80": target}
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     payload = {**results, "_meta": meta}
-    (out / f"{args.tag}.json").write_text(json.dumps(payload, indent=1))
-    plot(results, level, out / f"{args.tag}.png",
-         f"Cornell 01, {args.replicates} replicates, encoder: {encoder_name}; 80% level {level:.1f}%")
+    (out / f"{tag}.json").write_text(json.dumps(payload, indent=1))
+    data = "Cornell 01" if camera is None else "simulated dataset"
+    plot(results, level, out / f"{tag}.png", f"{data} ({len(scenes)} scenes), {args.replicates} replicates, "
+         f"encoder: {Path(encoder_name).name if Path(encoder_name).is_file() else encoder_name}; 80% level {level:.1f}%")
     for name, r in results.items():
         print(f"{name:30s} labels {r['labels'][-1]:6.1f}  final {r['score_mean'][-1]:5.1f} +- {r['score_std'][-1]:4.1f}%")
     print("80% level:", json.dumps(target), "| timings:", json.dumps({k: round(v, 1) for k, v in timings.items()}))

@@ -29,10 +29,10 @@ from pathlib import Path
 import lgps_jax  # noqa: F401  (XLA flags before jax)
 import lgps_jax.sim  # noqa: F401  (MUJOCO_GL before mujoco)  # isort: skip
 
-import cv2
 import numpy as np
 
-from experiments._common import REPO, finish_percent_plot, load_scenes, machine_info, scene_candidates
+from experiments._common import (REPO, finish_percent_plot, load_scenes, machine_info, scene_candidates,
+                                 scene_parts, sim_camera)
 from experiments.cornell_sweep import summarise, timed, write_predictions
 from lgps_jax import gp
 from lgps_jax.candidates import CandidateConfig, segment
@@ -41,21 +41,10 @@ from lgps_jax.demo import DemoConfig, default_vae, for_camera, parts_at, tiny_en
 from lgps_jax.encoding import encode_scene_grasps
 from lgps_jax.logreg import LogRegConfig
 from lgps_jax.select import load_encoder
-from lgps_jax.sim.camera import Camera
 from lgps_jax.sweep import ALL, build_problem, lgps_method, logreg_method, random_method, run_sweep
 
 PAPER = {"LGPS (paper, real dataset)": [(24, 74.0), (96, 93.57)], "GR-ConvNet (paper)": [(300, 75.0)],
          "GG-CNN (paper)": [(300, 60.0)]}
-
-
-def scene_parts(scene) -> tuple[np.ndarray, dict]:
-    """The part image ``(H, W)`` (-1 = background) and the sim JSON of a simulated scene."""
-    folder, sid = Path(scene.path).parent, scene.scene_id
-    parts = cv2.imread(str(folder / f"{sid}parts.png"), cv2.IMREAD_UNCHANGED)
-    if parts is None:
-        raise FileNotFoundError(f"{folder / f'{sid}parts.png'}: missing or unreadable; expected a simulated dataset "
-                                "written by lgps_jax.sim.write_dataset")
-    return parts.astype(np.int16) - 1, json.loads((folder / f"{sid}sim.json").read_text())
 
 
 def allowed_parts(meta: dict) -> np.ndarray:
@@ -111,7 +100,7 @@ def main(argv=None):
 
     scenes = load_scenes(args.root)
     meta = [scene_parts(s) for s in scenes]
-    camera = Camera.from_dict(meta[0][1]["camera"])
+    camera = sim_camera(scenes)
     candidates = scene_candidates(scenes, args.candidates, args.root)
     iou = [float((m & (p >= 0)).sum() / max((m | (p >= 0)).sum(), 1))
            for s, (p, _) in zip(scenes, meta) for m in [segment(s.rgb, s.depth, CandidateConfig())]]

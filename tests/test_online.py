@@ -1,6 +1,12 @@
-"""Online learning: warm-started refits, BALD, and whole correction sessions on a toy stream."""
+"""Online learning: warm-started refits, BALD, whole correction sessions on a toy stream, and the
+experiment end to end on a few generated simulated scenes."""
 
 from __future__ import annotations
+
+import json
+import shutil
+
+import lgps_jax.sim  # noqa: F401  (MUJOCO_GL before mujoco)  # isort: skip
 
 import jax
 import jax.numpy as jnp
@@ -132,3 +138,62 @@ def test_run_sessions_rejects_bad_input():
         online.run_sessions(problem, np.full((1, 2), 99), np.zeros((1, 3)), config)
     with pytest.raises(ValueError, match=r"expected \(R, S\) and \(R, T\)"):
         online.run_sessions(problem, np.zeros(4), np.zeros((1, 3)), config)
+
+
+MODES = ("offline (random labels)", "corrections", "corrections + active (BALD)")
+
+
+@pytest.fixture(scope="module")
+def sim_root(menagerie_root, tmp_path_factory):
+    """6 simulated scenes, 2 views of each of 3 objects: 3 test scenes (one per object), a pool of 3."""
+    from lgps_jax.sim.dataset import DatasetConfig, write_dataset
+    from lgps_jax.sim.drop import DropConfig
+    from lgps_jax.sim.objects import make_object
+
+    root = tmp_path_factory.mktemp("online_sim")
+    objects = (make_object("hammer", 0), make_object("mug", 1), make_object("hammer", 1))
+    write_dataset(root, DatasetConfig(n_scenes=6, drop=DropConfig(settle_time=0.5)), objects, menagerie_root=menagerie_root)
+    return root
+
+
+def test_online_experiment_on_a_simulated_dataset(sim_root, tmp_path):
+    from experiments import online as experiment
+    from lgps_jax.sweep import ALL
+
+    out = tmp_path / "results"
+    experiment.main(["--root", str(sim_root), "--tiny", "--replicates", "2", "--gp-steps", "20", "--refit-steps", "5",
+                     "--candidates", str(tmp_path / "candidates.npz"), "--out", str(out)])
+    # The kind is read from the files: the sim names, so Cornell's online.json is never overwritten.
+    assert sorted(p.name for p in out.iterdir()) == ["online_sim.json", "online_sim.png"]
+    saved = json.loads((out / "online_sim.json").read_text())
+    assert set(saved) == {*MODES, "_meta"}
+    meta = saved["_meta"]
+    assert (meta["dataset"], meta["n_scenes"], meta["budget_step"], meta["stream_length"]) == ("sim", 6, 4, 3)
+    assert meta["budgets"][:3] == [0, 4, 8] and meta["budgets"][-1] == ALL
+    for mode in MODES:
+        r = saved[mode]
+        labels, mean, std = (np.asarray(r[k]) for k in ("labels", "score_mean", "score_std"))
+        assert len(labels) == len(mean) == len(std) > 1 and labels[0] == 0
+        assert np.all(np.diff(labels) >= 0)
+        assert np.all((mean >= 0) & (mean <= 100)) and np.all((std >= 0) & (std <= 50))
+        # 3 test scenes x 2 replicates: every mean is a whole number of right scenes out of 6.
+        np.testing.assert_allclose(mean * 6 / 100, np.round(mean * 6 / 100), atol=1e-4)
+    # The expert is the rule: every simulated view has positives, so a correction is always 2 labels;
+    # with BALD each of the 3 stream scenes adds one query.
+    for mode, queries in (("corrections", 0), ("corrections + active (BALD)", 3)):
+        r = saved[mode]
+        np.testing.assert_array_equal(r["final_labels"], 2 * np.asarray(r["final_corrections"]) + queries)
+        assert r["labels"][-1] == min(r["final_labels"])
+    assert saved["offline (random labels)"]["labels"][-1] > 3 * 4  # "all": every label of the 3 pool scenes
+
+
+def test_sim_camera_reads_the_dataset_kind(sim_root, tmp_path):
+    from experiments._common import load_scenes, sim_camera
+    from lgps_jax.sim.camera import Camera
+
+    assert sim_camera(load_scenes(sim_root)) == Camera()
+    mixed = tmp_path / "mixed"
+    shutil.copytree(sim_root, mixed)
+    (mixed / "01" / "pcd0103sim.json").unlink()
+    with pytest.raises(ValueError, match=r"scenes \['pcd0103'\] have no sim.json but 5 others do"):
+        sim_camera(load_scenes(mixed))
