@@ -12,7 +12,7 @@ from flax import nnx
 
 from lgps_jax.baselines import BaselineConfig, Labels, fallback_grasps, fit_and_predict, make_model, stack_rgbd
 from lgps_jax.baselines.augment import crop_transform, make_example, warp
-from lgps_jax.baselines.fit import _split_positives
+from lgps_jax.baselines.fit import _split_positives, checked_labels
 from lgps_jax.baselines.maps import decode, gaussian_blur, render_targets, transform_grasps
 from lgps_jax.baselines.train import Targets, train
 from lgps_jax.geometry import DEFAULT_HEIGHT, grasp_to_rect, wrap_angle
@@ -278,6 +278,19 @@ def test_fit_and_predict_names_bad_inputs():
         fit_and_predict(config, rgb, depth, [good[0]._replace(grasp=np.full((1, 5), np.nan))], rgb, depth, seed=0)
     with pytest.raises(ValueError, match="one each per label"):
         fit_and_predict(config, rgb, depth, [good[0]._replace(positive=np.array([True, False]))], rgb, depth, seed=0)
+
+
+def test_label_check_names_caller_run_and_value_and_may_ignore_negatives():
+    grasp = np.array([[60.0, 40.0, 0.0, 30.0, 10.0], [np.nan, 40.0, 0.0, 30.0, 10.0]], np.float32)
+    labels = Labels(np.array([0, 1]), grasp, np.array([True, False]))
+    scene, kept, positive = checked_labels(labels, 2, "caller_x", 3, positives_only=True)
+    np.testing.assert_array_equal(scene, [0])
+    np.testing.assert_array_equal(kept, grasp[:1])
+    assert positive.tolist() == [True]
+    with pytest.raises(ValueError, match=r"caller_x: run 3 has non-finite grasps \[\[nan"):
+        checked_labels(labels, 2, "caller_x", 3)
+    with pytest.raises(ValueError, match=r"caller_x: run 3 labels scene index -1; expected 0 <= index < 2"):
+        checked_labels(labels._replace(scene=np.array([1, -1])), 2, "caller_x", 3)
 
 
 def test_vmapped_runs_train_exactly_like_looped_runs():

@@ -20,7 +20,6 @@ baselines (``config.vmap_runs``; XLA:CPU makes grouped convolutions of a vmap ov
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Sequence
 from typing import NamedTuple
 
@@ -30,8 +29,9 @@ import numpy as np
 import optax
 from flax import nnx
 
-from lgps_jax.baselines.fit import Labels, stack_rgbd
-from lgps_jax.baselines.train import _keep_best, _stack, take_run
+from lgps_jax.baselines.early_stopping import train_early_stopped
+from lgps_jax.baselines.fit import Labels, checked_labels, stack_rgbd
+from lgps_jax.baselines.train import take_run
 from lgps_jax.geometry import DEFAULT_HEIGHT
 from lgps_jax.gp import GPConfig
 from lgps_jax.patches import PatchConfig, extract_patches, make_image7
@@ -221,42 +221,20 @@ def train_classifiers(config: CNNConfig, tall, scene_rows: int, train_labels: Po
     for k in jax.random.split(key_init, n_runs):
         params = nnx.as_pure(nnx.split(PatchClassifier(config.vae, rngs=nnx.Rngs(k)))[1])
         carries.append((params, optax.adam(config.lr).init(params)))
-    run_labels = [train_labels] if parallel else [take_run(train_labels, r) for r in range(n_runs)]
-    if parallel:
-        carries = [_stack(carries)]
-
-    def current():
-        return carries[0][0] if parallel else _stack([c[0] for c in carries])
-
-    best = current()
-    best_loss = np.full(n_runs, np.inf)
-    has_val = np.asarray(val_labels.mask).any(axis=1)
-    bad, done, best_step = np.zeros(n_runs, int), np.zeros(n_runs, bool), np.zeros(n_runs, int)
-    history, train_loss = [], []
-    for chunk in range(max(1, math.ceil(config.steps / config.eval_every))):
-        losses = []
-        for step in range(chunk * config.eval_every, (chunk + 1) * config.eval_every):
-            keys = jax.random.split(jax.random.fold_in(key_train, step), n_runs)
-            if parallel:
-                carries[0], loss = _step_all(config, graphdef, scene_rows, tall, run_labels[0], carries[0], keys)
-            else:
-                out = [_step_one(config, graphdef, scene_rows, tall, run_labels[r], carries[r], keys[r])
-                       for r in range(n_runs)]
-                carries, loss = [c for c, _ in out], jnp.stack([l for _, l in out])
-            losses.append(loss)
-        train_loss.append(np.asarray(jnp.stack(losses)).mean(axis=0))
-        params = current()
-        val = validation_loss(config, graphdef, scene_rows, tall, val_labels, params)
-        history.append(val)
-        take = np.where(has_val, val < best_loss, True) & ~done
-        best = _keep_best(jnp.asarray(take), best, params)
-        best_loss = np.where(take, val, best_loss)
-        best_step = np.where(take, (chunk + 1) * config.eval_every, best_step)
-        bad = np.where(take, 0, np.where(done, bad, bad + 1))
-        done |= has_val & (bad >= config.patience)
-        if done.all():
-            break
-    return TrainedClassifiers(config, graphdef, best, np.stack(train_loss), np.stack(history), best_step)
+    run_labels = [] if parallel else [take_run(train_labels, r) for r in range(n_runs)]
+    stopped = train_early_stopped(
+        config,
+        carries,
+        step_all=lambda carry, keys: _step_all(config, graphdef, scene_rows, tall, train_labels, carry, keys),
+        step_one=lambda r, carry, k: _step_one(config, graphdef, scene_rows, tall, run_labels[r], carry, k),
+        evaluated=lambda carry: carry[0],
+        validate=lambda params: validation_loss(config, graphdef, scene_rows, tall, val_labels, params),
+        has_val=np.asarray(val_labels.mask).any(axis=1),
+        parallel=parallel,
+        key=key_train,
+    )
+    return TrainedClassifiers(config, graphdef, stopped.best, stopped.train_loss, stopped.val_history,
+                              stopped.best_step)
 
 
 def score_candidates(trained: TrainedClassifiers, image7, candidates) -> np.ndarray:
@@ -275,23 +253,6 @@ def score_candidates(trained: TrainedClassifiers, image7, candidates) -> np.ndar
             chunks.append(np.stack([np.asarray(_logits_one(trained.graphdef, take_run(trained.params, r), patches))
                                     for r in range(n_runs)]))
     return np.concatenate(chunks, axis=1)[:, :n]
-
-
-def _checked(labels: Labels, n_scenes: int, run: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    scene = np.asarray(labels.scene).reshape(-1)
-    grasp = np.asarray(labels.grasp, np.float32).reshape(-1, 5)
-    positive = np.asarray(labels.positive, bool).reshape(-1)
-    if not len(scene) == len(grasp) == len(positive):
-        raise ValueError(
-            f"fit_and_select: labels of run {run} have {len(scene)} scenes, {len(grasp)} grasps, "
-            f"{len(positive)} flags; expected one each per label"
-        )
-    if len(scene) and (scene.min() < 0 or scene.max() >= n_scenes):
-        raise ValueError(f"fit_and_select: run {run} labels scene index {int(scene.max())} / {int(scene.min())}; "
-                         f"expected 0 <= index < {n_scenes}")
-    if not np.isfinite(grasp).all():
-        raise ValueError(f"fit_and_select: run {run} has non-finite grasps {grasp[~np.isfinite(grasp).all(1)].tolist()}")
-    return scene, grasp, positive
 
 
 def split_labels(config: CNNConfig, n_labels: int, seed: int, run: int) -> tuple[np.ndarray, np.ndarray]:
@@ -346,7 +307,7 @@ def fit_and_select(
         if c.ndim != 2 or c.shape[1] not in (3, 5) or len(c) == 0:
             raise ValueError(f"fit_and_select: test scene {t} has candidates of shape {c.shape}; "
                              "expected (C, 3) [x, y, theta] with C >= 1")
-    checked = [_checked(run_labels, len(train_images), r) for r, run_labels in enumerate(labels)]
+    checked = [checked_labels(run_labels, len(train_images), "fit_and_select", r) for r, run_labels in enumerate(labels)]
     openings = np.array([grasp[positive, 3].mean() if positive.any() else config.default_opening
                          for _, grasp, positive in checked], np.float32)
     learning = [r for r, (scene, _, _) in enumerate(checked) if len(scene)]

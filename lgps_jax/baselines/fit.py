@@ -102,21 +102,35 @@ def fallback_grasps(config: BaselineConfig, image_shape: tuple[int, int], n_test
     return np.tile(grasp, (n_test, 1))
 
 
-def _split_positives(config: BaselineConfig, labels: Labels, n_scenes: int, seed: int, run: int):
-    """``(train, val)`` (scene ``(n,)``, grasps ``(n, 5)``) of one run's positives, checked."""
+def checked_labels(labels: Labels, n_scenes: int, caller: str, run: int, positives_only: bool = False):
+    """``(scene (L,), grasp (L, 5), positive (L,))`` of one run's :class:`Labels`, flattened and checked.
+
+    ``caller`` (e.g. ``"fit_and_predict"``) and ``run`` name the labels in the errors. With
+    ``positives_only`` only the positive labels are returned and need finite grasps (a method that
+    ignores negatives does not reject them).
+    """
     scene = np.asarray(labels.scene).reshape(-1)
     grasp = np.asarray(labels.grasp, np.float32).reshape(-1, 5)
     positive = np.asarray(labels.positive, bool).reshape(-1)
     if not len(scene) == len(grasp) == len(positive):
         raise ValueError(
-            f"fit_and_predict: labels of run {run} have {len(scene)} scenes, {len(grasp)} grasps, "
+            f"{caller}: labels of run {run} have {len(scene)} scenes, {len(grasp)} grasps, "
             f"{len(positive)} flags; expected one each per label"
         )
-    if len(scene) and (scene.min() < 0 or scene.max() >= n_scenes):
-        raise ValueError(f"fit_and_predict: run {run} labels scene index {int(scene.max())}; expected 0 <= index < {n_scenes}")
-    scene, grasp = scene[positive], grasp[positive]
+    outside = scene[(scene < 0) | (scene >= n_scenes)]
+    if len(outside):
+        raise ValueError(f"{caller}: run {run} labels scene index {int(outside[0])}; expected 0 <= index < {n_scenes}")
+    if positives_only:
+        scene, grasp, positive = scene[positive], grasp[positive], positive[positive]
     if not np.isfinite(grasp).all():
-        raise ValueError(f"fit_and_predict: run {run} has non-finite positive grasps {grasp[~np.isfinite(grasp).all(1)].tolist()}")
+        raise ValueError(f"{caller}: run {run} has non-finite {'positive ' if positives_only else ''}grasps "
+                         f"{grasp[~np.isfinite(grasp).all(1)].tolist()}; expected finite [x, y, theta, width, height]")
+    return scene, grasp, positive
+
+
+def _split_positives(config: BaselineConfig, labels: Labels, n_scenes: int, seed: int, run: int):
+    """``(train, val)`` (scene ``(n,)``, grasps ``(n, 5)``) of one run's positives, checked."""
+    scene, grasp, _ = checked_labels(labels, n_scenes, "fit_and_predict", run, positives_only=True)
     order = np.random.default_rng([seed, run]).permutation(len(scene))
     scene, grasp = scene[order], grasp[order]
     n_folds = min(config.n_folds, len(scene))

@@ -7,7 +7,8 @@ All runs of a call share one image stack ``(U, H, W, 4)`` = [r, g, b, depth] and
 the runs are looped over instead, see :func:`runs_in_parallel`). Each run
 keeps the weights of its lowest validation loss and stops improving them after
 ``config.patience`` validations without progress (the others go on; a call ends when all
-are done or after ``config.steps``, rounded up to a multiple of ``config.eval_every``).
+are done or after ``config.steps``, rounded up to a multiple of ``config.eval_every``), the
+loop of ``lgps_jax.baselines.early_stopping``.
 
 Networks are handled functionally (``nnx.split`` once, ``nnx.merge`` inside the traced step), so
 weights, batch-norm statistics and optimiser state are plain array pytrees (``nnx.as_pure``: nnx
@@ -19,7 +20,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import math
 from typing import NamedTuple
 
 import jax
@@ -30,6 +30,7 @@ from flax import nnx
 
 from lgps_jax.baselines.augment import make_example
 from lgps_jax.baselines.config import BaselineConfig
+from lgps_jax.baselines.early_stopping import train_early_stopped
 from lgps_jax.baselines.ggcnn import GGCNN
 from lgps_jax.baselines.grconvnet import GRConvNet
 
@@ -133,9 +134,7 @@ def _row_losses(config: BaselineConfig, graphdef, images, scene, grasps, mask, p
     return jax.vmap(functools.partial(map_loss, config))(out, maps)
 
 
-# Steps and validation chunks are Python loops over jitted calls on purpose: XLA:CPU runs the
-# convolutions of a lax.scan / lax.map body ~40x slower than the same convolutions outside a loop
-# (jaxlib 0.10.2), and on accelerators one call per step costs only the dispatch.
+# One jitted call per step and per validation chunk (see lgps_jax.baselines.early_stopping for why).
 _step_one = jax.jit(_train_step, static_argnames=("config", "graphdef"))
 _step_all = jax.jit(jax.vmap(_train_step, in_axes=(None, None, None, 0, 0, 0)), static_argnames=("config", "graphdef"))
 _losses_one = jax.jit(_row_losses, static_argnames=("config", "graphdef"))
@@ -145,10 +144,6 @@ _losses_all = jax.jit(jax.vmap(_row_losses, in_axes=(None, None, None, 0, 0, 0, 
 def take_run(tree, run: int):
     """Run ``run`` of a pytree with a leading run axis."""
     return jax.tree.map(lambda leaf: leaf[run], tree)
-
-
-def _stack(trees):
-    return jax.tree.map(lambda *leaves: jnp.stack(leaves), *trees)
 
 
 def validation_loss(config: BaselineConfig, graphdef, images, targets: Targets, params, stats) -> np.ndarray:
@@ -165,11 +160,6 @@ def validation_loss(config: BaselineConfig, graphdef, images, targets: Targets, 
     present = np.asarray(targets.mask).any(axis=-1)
     with np.errstate(invalid="ignore"):
         return np.where(present.any(axis=1), (losses * present).sum(axis=1) / present.sum(axis=1), np.nan)
-
-
-def _keep_best(take, best, current):
-    """Per run, ``current`` where ``take (R,)`` else ``best``, leaf by leaf."""
-    return jax.tree.map(lambda b, c: jnp.where(take.reshape(-1, *([1] * (c.ndim - 1))), c, b), best, current)
 
 
 def train(config: BaselineConfig, images, train_targets: Targets, val_targets: Targets, key) -> TrainedBaselines:
@@ -198,43 +188,19 @@ def train(config: BaselineConfig, images, train_targets: Targets, val_targets: T
     for k in jax.random.split(key_init, n_runs):
         params, stats = nnx.as_pure(nnx.split(make_model(config, nnx.Rngs(k)), nnx.Param, nnx.BatchStat)[1:])
         carries.append((params, stats, _optimizer(config).init(params)))
-    if parallel:
-        carries = [_stack(carries)]
-    run_targets = [train_targets] if parallel else [take_run(train_targets, r) for r in range(n_runs)]
-
-    def current():
-        carry = carries[0] if parallel else _stack(carries)
-        return carry[0], carry[1]
-
-    best_params, best_stats = current()
-    best_loss = np.full(n_runs, np.inf)
-    has_val = np.asarray(val_targets.mask).any(axis=(1, 2))
-    bad = np.zeros(n_runs, int)
-    done = np.zeros(n_runs, bool)
-    best_step = np.zeros(n_runs, int)
-    history, train_loss = [], []
-    for chunk in range(max(1, math.ceil(config.steps / config.eval_every))):
-        losses = []
-        for step in range(chunk * config.eval_every, (chunk + 1) * config.eval_every):
-            keys = jax.random.split(jax.random.fold_in(key_train, step), n_runs)
-            if parallel:
-                carries[0], loss = _step_all(config, graphdef, images, train_targets, carries[0], keys)
-            else:
-                out = [_step_one(config, graphdef, images, run_targets[r], carries[r], keys[r]) for r in range(n_runs)]
-                carries, loss = [c for c, _ in out], jnp.stack([l for _, l in out])
-            losses.append(loss)
-        train_loss.append(np.asarray(jnp.stack(losses)).mean(axis=0))
-        params, stats = current()
-        val = validation_loss(config, graphdef, images, val_targets, params, stats)
-        history.append(val)
-        take = np.where(has_val, val < best_loss, True) & ~done
-        best_params, best_stats = _keep_best(jnp.asarray(take), (best_params, best_stats), (params, stats))
-        best_loss = np.where(take, val, best_loss)
-        best_step = np.where(take, (chunk + 1) * config.eval_every, best_step)
-        bad = np.where(take, 0, np.where(done, bad, bad + 1))
-        done |= has_val & (bad >= config.patience)
-        if done.all():
-            break
+    run_targets = [] if parallel else [take_run(train_targets, r) for r in range(n_runs)]
+    stopped = train_early_stopped(
+        config,
+        carries,
+        step_all=lambda carry, keys: _step_all(config, graphdef, images, train_targets, carry, keys),
+        step_one=lambda r, carry, k: _step_one(config, graphdef, images, run_targets[r], carry, k),
+        evaluated=lambda carry: (carry[0], carry[1]),
+        validate=lambda state: validation_loss(config, graphdef, images, val_targets, *state),
+        has_val=np.asarray(val_targets.mask).any(axis=(1, 2)),
+        parallel=parallel,
+        key=key_train,
+    )
+    best_params, best_stats = stopped.best
     return TrainedBaselines(
-        config, graphdef, best_params, best_stats, np.stack(train_loss), np.stack(history), best_step
+        config, graphdef, best_params, best_stats, stopped.train_loss, stopped.val_history, stopped.best_step
     )
