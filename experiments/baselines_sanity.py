@@ -12,6 +12,7 @@ jnp rectangle rendering vs ``cv2.fillPoly``; nearest up-sampling + conv vs ``nnx
 (forward + backward); vmapped runs vs a loop of runs.
 
     python experiments/baselines_sanity.py --root /path/to/cornell --steps 20000          # GPU
+    python experiments/baselines_sanity.py --pack .carry/cornell01.npz --steps 20000      # GPU, packed scenes
     python experiments/baselines_sanity.py --root ../shared/data/cornell --tiny --bench   # CPU smoke
 Writes experiments/results/baselines_sanity.json and .png.
 """
@@ -37,6 +38,7 @@ from lgps_jax.baselines.fit import _pack
 from lgps_jax.baselines.maps import render_targets
 from lgps_jax.baselines.train import Targets, _step_all, _step_one, make_model, train
 from lgps_jax.data import load_cornell
+from lgps_jax.data.pack import load_pack
 from lgps_jax.data.errors import DataWarning
 from lgps_jax.metrics import rectangle_match
 
@@ -215,7 +217,9 @@ def plot(results: dict, path: Path) -> None:
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--root", type=Path, required=True, help="Cornell dataset folder (holding 01/)")
+    source = parser.add_mutually_exclusive_group(required=True)
+    source.add_argument("--root", type=Path, help="Cornell dataset folder (holding 01/)")
+    source.add_argument("--pack", type=Path, help="a scene pack (lgps_jax.data.pack) of the same scenes")
     parser.add_argument("--arch", nargs="+", default=["ggcnn", "grconvnet"], choices=["ggcnn", "grconvnet"])
     parser.add_argument("--steps", type=int, default=20000, help="training steps (papers: 50 epochs x 1000 batches)")
     parser.add_argument("--batch", type=int, default=8)
@@ -227,9 +231,12 @@ def main(argv=None) -> None:
     parser.add_argument("--no-train", action="store_true", help="only --bench")
     parser.add_argument("--out", type=Path, default=RESULTS / "baselines_sanity.json")
     args = parser.parse_args(argv)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", DataWarning)  # the two known NaN rectangles
-        scenes = load_cornell(args.root)
+    if args.pack is not None:
+        scenes = load_pack(args.pack)
+    else:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", DataWarning)  # the two known NaN rectangles
+            scenes = load_cornell(args.root)
     results = {"machine": machine(), "args": {k: str(v) for k, v in vars(args).items()}}
     print(results["machine"])
     if not args.no_train:

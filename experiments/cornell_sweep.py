@@ -144,6 +144,10 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--gp-steps", type=int, default=gp.GPConfig.steps)
     ap.add_argument("--inducing", type=int, default=gp.GPConfig.num_inducing)
+    ap.add_argument("--hyperparameters", choices=("shared", "ard"), default=gp.GPConfig.hyperparameters,
+                    help="which kernel hyperparameters the ELBO fit learns")
+    ap.add_argument("--lengthscale", type=float, default=gp.GPConfig.lengthscale,
+                    help="initial lengthscale, x the labels' mean pairwise distance")
     ap.add_argument("--loop", choices=("lgps", "all", "none"), default="lgps",
                     help="which methods also run as a Python loop for the speed ratio")
     ap.add_argument("--methods", default="LGPS,Ours-LR,random")
@@ -164,7 +168,8 @@ def main(argv=None):
             with np.load(args.save_problem) as f:
                 arrays = dict(f)
             np.savez_compressed(args.save_problem, scene_ids=np.array(scene_ids), **arrays)
-    gp_config = gp.GPConfig(steps=args.gp_steps, num_inducing=args.inducing)
+    gp_config = gp.GPConfig(steps=args.gp_steps, num_inducing=args.inducing, hyperparameters=args.hyperparameters,
+                            lengthscale=args.lengthscale)
     methods = {"LGPS": lgps_method(gp_config), "Ours-LR": logreg_method(LogRegConfig(), gp_config),
                "random": random_method(gp_config)}
     methods = {k: v for k, v in methods.items() if k in args.methods.split(",")}

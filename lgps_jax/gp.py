@@ -45,7 +45,10 @@ class GPConfig:
     """The preference GP (hashable: static under jit).
 
     Attributes:
-      kernel: ``"rbf"`` or ``"matern52"`` (ARD lengthscales, one per latent dimension).
+      kernel: ``"rbf"`` or ``"matern52"``.
+      hyperparameters: ``"shared"`` learns one lengthscale for all latent dimensions and the
+        variance; ``"ard"`` one lengthscale per dimension. With the paper's 10-80 labels, 32 ARD
+        lengthscales overfit the ELBO (measured in ``experiments/results/cornell_sweep_ard.json``).
       num_inducing: M; budgets up to M are exact (inducing = training points).
       steps, learning_rate: Adam iterations and step size of the ELBO fit.
       lengthscale: initial lengthscale, as a multiple of the labels' mean pairwise distance.
@@ -56,8 +59,9 @@ class GPConfig:
     """
 
     kernel: Literal["rbf", "matern52"] = "rbf"
+    hyperparameters: Literal["shared", "ard"] = "shared"
     num_inducing: int = 128
-    steps: int = 300
+    steps: int = 100
     learning_rate: float = 0.05
     lengthscale: float = 1.0
     variance: float = 1.0
@@ -81,9 +85,9 @@ class OpeningGP(eqx.Module):
     mean: jax.Array  # () prior mean opening (pixels)
 
 
-def _kernel(config: GPConfig, lengthscale: jax.Array, variance: jax.Array):
+def _kernel(config: GPConfig, lengthscale: jax.Array, variance: jax.Array, n_dims: int):
     cls = {"rbf": gpx.kernels.RBF, "matern52": gpx.kernels.Matern52}[config.kernel]
-    return cls(lengthscale=lengthscale, variance=variance, n_dims=lengthscale.shape[0])
+    return cls(lengthscale=lengthscale, variance=variance, n_dims=n_dims)
 
 
 def heuristic_kernel(codes, labels_mask, config: GPConfig):
@@ -94,8 +98,9 @@ def heuristic_kernel(codes, labels_mask, config: GPConfig):
     sq = jnp.sum(jnp.square(codes), -1)
     dist = jnp.sqrt(jnp.maximum(sq[:, None] + sq[None, :] - 2.0 * codes @ codes.T, 0.0) + 1e-12)
     mean_dist = jnp.where(pair.sum() > 0, jnp.sum(pair * dist) / jnp.maximum(pair.sum(), 1.0), jnp.sqrt(2.0 * d))
-    lengthscale = jnp.full((d,), config.lengthscale * mean_dist, codes.dtype)
-    return _kernel(config, lengthscale, jnp.asarray(config.variance, codes.dtype))
+    shape = (d,) if config.hyperparameters == "ard" else ()
+    lengthscale = jnp.full(shape, config.lengthscale * mean_dist, codes.dtype)
+    return _kernel(config, lengthscale, jnp.asarray(config.variance, codes.dtype), d)
 
 
 def _initial_family(codes, labels_mask, key, config: GPConfig):
