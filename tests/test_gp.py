@@ -6,6 +6,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from gpjax.parameters import val
 
 from lgps_jax import gp
 from lgps_jax.select import choose
@@ -27,6 +28,20 @@ def test_separable_toy_data():
     assert float(jnp.mean((prob > 0.5) == (xt[:, 0] > 0))) > 0.9
     assert bool(jnp.all((prob >= 0) & (prob <= 1)))
     assert bool(jnp.all(var > 0))
+
+
+@pytest.mark.parametrize("hyperparameters, shape", [("shared", ()), ("ard", (4,))])
+def test_kernel_hyperparameters_learned_as_configured(hyperparameters, shape):
+    x, y = _toy()
+    config = gp.GPConfig(num_inducing=32, steps=150, hyperparameters=hyperparameters)
+    kernel = gp.fit(x, y, jnp.ones(len(x), bool), jax.random.key(0), config).q.model.prior.kernel
+    start = gp.heuristic_kernel(x, jnp.ones(len(x), bool), config)
+    lengthscale = np.asarray(val(kernel.lengthscale))
+    assert lengthscale.shape == shape
+    assert not np.allclose(lengthscale, np.asarray(val(start.lengthscale)))  # the ELBO moved it
+    if hyperparameters == "ard":
+        # Only x[:, 0] decides the label: its lengthscale ends up the shortest.
+        assert int(np.argmin(lengthscale)) == 0
 
 
 def test_padded_masked_fit_equals_unpadded_fit():
