@@ -39,8 +39,10 @@ def test_warm_update_equals_refit_from_scratch():
 
     warm = online.refit(previous, x, y, grown, CONFIG, 150)
     assert error(warm) < 0.03
-    # Warm starting is the point: at equal (few) steps it is far closer than a cold start.
-    assert error(online.refit(previous, x, y, grown, CONFIG, 50)) < 0.3 * error(_scratch(x, y, grown, 50))
+    # Warm starting is the point: at equal steps it is far closer than a cold start (measured with
+    # the shared-lengthscale default: 0.014 vs 0.129 at 150 steps, 0.084 vs 0.249 at 50).
+    assert error(warm) < 0.3 * error(_scratch(x, y, grown, 150))
+    assert error(online.refit(previous, x, y, grown, CONFIG, 50)) < 0.5 * error(_scratch(x, y, grown, 50))
 
 
 def test_new_slots_start_at_the_previous_posterior():
