@@ -58,7 +58,9 @@ class OnlineConfig:
     """
 
     gp: gp.GPConfig = gp.GPConfig()
-    refit_steps: int = 60
+    # Fewer steps leave the warm-started fit short of converged as labels pile up: corrections-only
+    # sessions on Cornell end at 41.6 % (30 steps), 52.0 % (60), 63.2 % (100 = a full fit).
+    refit_steps: int = 100
     active: bool = False
 
 
