@@ -56,6 +56,15 @@ def sim_camera(scenes):
     return Camera.from_dict(scene_parts(scenes[0])[1]["camera"])
 
 
+def smallest_pool(scenes, replicates: int, seed: int) -> int:
+    """Labels in the smallest pool of the replicates' object splits (``object_split(scenes, seed + r)``):
+    the largest stepped budget that every replicate can draw."""
+    from lgps_jax.data import label_pool, object_split
+
+    pool = label_pool(scenes, np.arange(len(scenes)))
+    return min(int(np.isin(pool.scene_index, object_split(scenes, seed + r).pool_indices).sum()) for r in range(replicates))
+
+
 def scene_seed(scene_id: str) -> int:
     """A stable per-scene seed (the same candidates whatever subset of scenes is loaded)."""
     return zlib.crc32(scene_id.encode())

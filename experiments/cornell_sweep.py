@@ -27,10 +27,10 @@ import lgps_jax  # noqa: F401  (XLA flags before jax)
 import jax
 import numpy as np
 
-from experiments._common import REPO, finish_percent_plot, load_scenes, machine_info, scene_candidates
+from experiments._common import (REPO, finish_percent_plot, load_scenes, machine_info, scene_candidates,
+                                 smallest_pool)
 from lgps_jax import gp
-from lgps_jax.data import label_pool, object_split
-from lgps_jax.encoding import encode_scene_grasps
+from lgps_jax.encoding import encode_label_pool, encode_scene_grasps
 from lgps_jax.logreg import LogRegConfig
 from lgps_jax.select import DEFAULT_VAE, load_encoder
 from lgps_jax.sweep import (ALL, build_problem, lgps_method, load_problem, logreg_method, random_method, run_loop,
@@ -46,18 +46,12 @@ def build(args) -> tuple:
     encoder = load_encoder(args.vae)
     t0 = time.perf_counter()
     cand_codes = encode_scene_grasps(encoder, scenes, candidates)
-    pool = label_pool(scenes, np.arange(len(scenes)))
-    by_scene = [pool.grasps[pool.scene_index == i] for i in range(len(scenes))]
-    label_codes_by_scene = encode_scene_grasps(encoder, scenes, by_scene)
-    # label_pool orders labels scene by scene, so concatenating per-scene codes keeps its order.
-    label_codes = np.concatenate([c for c in label_codes_by_scene if len(c)])
+    label_codes = encode_label_pool(encoder, scenes)
     t_encode = time.perf_counter() - t0
     print(f"encoded {sum(len(c) for c in cand_codes)} candidates and {len(label_codes)} labels in {t_encode:.1f} s",
           flush=True)
     # Budgets run in steps up to the smallest replicate's pool; "all" takes each replicate's whole pool.
-    smallest_pool = min(int(np.isin(pool.scene_index, object_split(scenes, args.seed + r).pool_indices).sum())
-                        for r in range(args.replicates))
-    largest = min(smallest_pool, args.max_budget)
+    largest = min(smallest_pool(scenes, args.replicates, args.seed), args.max_budget)
     if args.budgets:
         budgets = [ALL if b == "all" else int(b) for b in args.budgets.split(",")]
     else:

@@ -34,11 +34,10 @@ import lgps_jax  # noqa: F401  (XLA flags before jax)
 import numpy as np
 
 from experiments._common import (DEFAULT_CORNELL, REPO, finish_percent_plot, load_scenes, machine_info,
-                                 scene_candidates, sim_camera)
+                                 scene_candidates, sim_camera, smallest_pool)
 from lgps_jax import gp, online
-from lgps_jax.data import label_pool, object_split
 from lgps_jax.demo import default_vae, for_camera, tiny_encoder
-from lgps_jax.encoding import encode_scene_grasps
+from lgps_jax.encoding import encode_label_pool, encode_scene_grasps
 from lgps_jax.select import DEFAULT_VAE, Encoder, load_encoder
 from lgps_jax.sweep import ALL, build_problem, lgps_method, run_sweep
 
@@ -118,12 +117,9 @@ def main(argv=None) -> dict:
     if camera is not None:
         encoder = for_camera(encoder, camera)
     cand_codes = encode_scene_grasps(encoder, scenes, candidates)
-    pool = label_pool(scenes, np.arange(len(scenes)))
-    label_codes = np.concatenate([c for c in encode_scene_grasps(
-        encoder, scenes, [pool.grasps[pool.scene_index == i] for i in range(len(scenes))]) if len(c)])
-    smallest_pool = min(int(np.isin(pool.scene_index, object_split(scenes, args.seed + r).pool_indices).sum())
-                        for r in range(args.replicates))
-    top = smallest_pool if args.max_budget is None else min(args.max_budget, smallest_pool)
+    label_codes = encode_label_pool(encoder, scenes)
+    smallest = smallest_pool(scenes, args.replicates, args.seed)
+    top = smallest if args.max_budget is None else min(args.max_budget, smallest)
     budgets = list(range(0, top + 1, budget_step)) + [ALL]
     problem = build_problem(scenes, candidates, cand_codes, label_codes, budgets, args.replicates, args.seed)
     t_encode = time.perf_counter() - t0

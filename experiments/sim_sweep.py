@@ -32,13 +32,12 @@ import lgps_jax.sim  # noqa: F401  (MUJOCO_GL before mujoco)  # isort: skip
 import numpy as np
 
 from experiments._common import (REPO, finish_percent_plot, load_scenes, machine_info, scene_candidates,
-                                 scene_parts, sim_camera)
+                                 scene_parts, sim_camera, smallest_pool)
 from experiments.cornell_sweep import summarise, timed, write_predictions
 from lgps_jax import gp
 from lgps_jax.candidates import CandidateConfig, segment
-from lgps_jax.data import label_pool, object_split
 from lgps_jax.demo import DemoConfig, default_vae, for_camera, parts_at, tiny_encoder
-from lgps_jax.encoding import encode_scene_grasps
+from lgps_jax.encoding import encode_label_pool, encode_scene_grasps
 from lgps_jax.logreg import LogRegConfig
 from lgps_jax.select import load_encoder
 from lgps_jax.sweep import ALL, build_problem, lgps_method, logreg_method, random_method, run_sweep
@@ -113,12 +112,9 @@ def main(argv=None):
     encoder = for_camera(encoder, camera)
     t0 = time.perf_counter()
     cand_codes = encode_scene_grasps(encoder, scenes, candidates)
-    pool = label_pool(scenes, np.arange(len(scenes)))
-    label_codes = np.concatenate([c for c in encode_scene_grasps(
-        encoder, scenes, [pool.grasps[pool.scene_index == i] for i in range(len(scenes))]) if len(c)])
+    label_codes = encode_label_pool(encoder, scenes)
     t_encode = time.perf_counter() - t0
-    smallest = min(int(np.isin(pool.scene_index, object_split(scenes, args.seed + r).pool_indices).sum())
-                   for r in range(args.replicates))
+    smallest = smallest_pool(scenes, args.replicates, args.seed)
     budgets = (list(range(0, min(smallest, args.max_budget) + 1, args.budget_step)) + [ALL] if args.budgets is None
                else [ALL if b == "all" else min(int(b), smallest) for b in args.budgets])
     problem = build_problem(scenes, candidates, cand_codes, label_codes, budgets, args.replicates, args.seed)

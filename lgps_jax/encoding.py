@@ -5,6 +5,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
+from lgps_jax.data import label_pool
 from lgps_jax.patches import make_image7
 from lgps_jax.select import Encoder
 
@@ -27,3 +28,12 @@ def encode_scene_grasps(encoder: Encoder, scenes, grasps_per_scene, batch: int =
         codes = [np.asarray(encoder(image7, jnp.asarray(padded[i : i + batch]))) for i in range(0, len(padded), batch)]
         out.append(np.concatenate(codes)[:n])
     return out
+
+
+def encode_label_pool(encoder: Encoder, scenes) -> np.ndarray:
+    """Codes ``(L, D)`` of every label of ``label_pool(scenes, all scenes)``, in the pool's order
+    (the ``label_codes`` of ``lgps_jax.sweep.build_problem``)."""
+    pool = label_pool(scenes, np.arange(len(scenes)))
+    per_scene = encode_scene_grasps(encoder, scenes, [pool.grasps[pool.scene_index == i] for i in range(len(scenes))])
+    # label_pool orders labels scene by scene, so concatenating per-scene codes keeps its order.
+    return np.concatenate(per_scene)

@@ -31,7 +31,7 @@ from flax import nnx
 
 from lgps_jax.baselines.early_stopping import train_early_stopped
 from lgps_jax.baselines.fit import Labels, checked_labels, stack_rgbd
-from lgps_jax.baselines.train import take_run
+from lgps_jax.baselines.train import runs_in_parallel, take_run
 from lgps_jax.geometry import DEFAULT_HEIGHT
 from lgps_jax.gp import GPConfig
 from lgps_jax.patches import PatchConfig, extract_patches, make_image7
@@ -126,10 +126,6 @@ class Selections(NamedTuple):
     score: np.ndarray
 
 
-def _parallel(config: CNNConfig) -> bool:
-    return config.vmap_runs if config.vmap_runs is not None else jax.default_backend() != "cpu"
-
-
 def _cut(config: CNNConfig, tall, scene_rows: int, scene, pose):
     """Patches ``(B, P, P, 7)`` at ``pose (B, 3)`` of scenes ``scene (B,)`` of a ``stack_images`` image."""
     return extract_patches(tall, pose.at[:, 1].add(scene * scene_rows), config.patch)
@@ -190,7 +186,7 @@ def validation_loss(config: CNNConfig, graphdef, scene_rows: int, tall, labels: 
     total = np.zeros(labels.mask.shape[0])
     for start in range(0, padded, config.score_batch):
         chunk = jax.tree.map(lambda a: a[:, start : start + config.score_batch], labels)
-        if _parallel(config):
+        if runs_in_parallel(config):
             total += np.asarray(_loss_all(config, graphdef, scene_rows, tall, chunk, params))
         else:
             total += np.array([float(_loss_one(config, graphdef, scene_rows, tall, take_run(chunk, r),
@@ -214,7 +210,7 @@ def train_classifiers(config: CNNConfig, tall, scene_rows: int, train_labels: Po
     if empty.any():
         raise ValueError(f"train_classifiers: runs {np.flatnonzero(empty).tolist()} have no label to train on")
     n_runs = train_labels.mask.shape[0]
-    parallel = _parallel(config)
+    parallel = runs_in_parallel(config)
     key_init, key_train = jax.random.split(key)
     graphdef = nnx.split(PatchClassifier(config.vae, rngs=nnx.Rngs(0)))[0]
     carries = []
@@ -247,7 +243,7 @@ def score_candidates(trained: TrainedClassifiers, image7, candidates) -> np.ndar
     chunks = []
     for start in range(0, len(padded), config.score_batch):
         patches = extract_patches(image7, jnp.asarray(padded[start : start + config.score_batch]), config.patch)
-        if _parallel(config):
+        if runs_in_parallel(config):
             chunks.append(np.asarray(_logits_all(trained.graphdef, trained.params, patches)))
         else:
             chunks.append(np.stack([np.asarray(_logits_one(trained.graphdef, take_run(trained.params, r), patches))

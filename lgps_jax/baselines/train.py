@@ -103,8 +103,10 @@ def _sample_batch(config: BaselineConfig, images, targets: Targets, key):
     return jax.vmap(example)(images[targets.scene[rows]], targets.grasps[rows], targets.mask[rows], keys)
 
 
-def runs_in_parallel(config: BaselineConfig) -> bool:
+def runs_in_parallel(config) -> bool:
     """Whether runs are vmapped (one call for all) or looped over (one jitted call per run).
+
+    ``config`` is any training config with a ``vmap_runs`` field (``BaselineConfig``, ``CNNConfig``).
 
     ``config.vmap_runs`` decides; None means vmap on accelerators, loop on CPU, where XLA turns a
     vmap over weights into grouped convolutions ~7x slower than a loop of plain ones (measured by
