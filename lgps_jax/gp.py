@@ -1,11 +1,12 @@
 """Preference GPs on latent codes: the SVGP classifier that scores candidates and the opening regressor.
 
 Classifier: a sparse variational GP (Hensman et al. 2015) with a Bernoulli (probit) likelihood,
-built from gpjax's pieces (ARD kernel, ``WhitenedVariationalGaussian``, the likelihood's
-Gauss-Hermite expected log-likelihood and the closed-form whitened KL) and fitted with optax inside
-``jax.jit``. The number of inducing points ``M`` is static; the labels come padded to a fixed
-length ``N`` with a boolean mask, so one compiled fit serves every label budget and
-``jax.vmap`` runs a whole sweep of budgets x replicates in one call:
+built from gpjax's pieces (RBF or Matern kernel with the matrix-product engine of
+:mod:`lgps_jax.kernels`, ``WhitenedVariationalGaussian``, the likelihood's Gauss-Hermite
+expected log-likelihood and the closed-form whitened KL) and fitted with optax inside ``jax.jit``.
+The number of inducing points ``M`` is static; the labels come padded to a fixed length ``N`` with
+a boolean mask, so one compiled fit serves every label budget and ``jax.vmap`` runs a whole sweep
+of budgets x replicates in one call:
 
 * the ELBO's data term sums only over masked-in labels;
 * inducing points start at the labels themselves (a random order of the valid ones), so with
@@ -33,7 +34,10 @@ import jax
 import jax.numpy as jnp
 import jax.scipy as jsp
 import optax
+from gpjax.kernels.computations import DenseKernelComputation
 from gpjax.parameters import val
+
+from lgps_jax.kernels import MatmulDistances
 
 # Inducing slots without a label sit this far from the origin (latent codes are O(1)): the ARD
 # kernel between them and any code underflows to exactly 0 for every lengthscale below ~100.
@@ -49,6 +53,9 @@ class GPConfig:
       hyperparameters: ``"shared"`` learns one lengthscale for all latent dimensions and the
         variance; ``"ard"`` one lengthscale per dimension. With the paper's 10-80 labels, 32 ARD
         lengthscales overfit the ELBO (measured in ``experiments/results/cornell_sweep_ard.json``).
+      kernel_engine: how kernel matrices are computed: ``"matmul"`` from scaled squared distances
+        (:mod:`lgps_jax.kernels`, ~4x faster ELBO gradients on CPU) or ``"pairwise"``, gpjax's
+        double-vmap ``DenseKernelComputation`` (the reference, kept for the benchmark).
       num_inducing: M; budgets up to M are exact (inducing = training points).
       steps, learning_rate: Adam iterations and step size of the ELBO fit.
       lengthscale: initial lengthscale, as a multiple of the labels' mean pairwise distance.
@@ -60,6 +67,7 @@ class GPConfig:
 
     kernel: Literal["rbf", "matern52"] = "rbf"
     hyperparameters: Literal["shared", "ard"] = "shared"
+    kernel_engine: Literal["matmul", "pairwise"] = "matmul"
     num_inducing: int = 128
     steps: int = 100
     learning_rate: float = 0.05
@@ -87,7 +95,8 @@ class OpeningGP(eqx.Module):
 
 def _kernel(config: GPConfig, lengthscale: jax.Array, variance: jax.Array, n_dims: int):
     cls = {"rbf": gpx.kernels.RBF, "matern52": gpx.kernels.Matern52}[config.kernel]
-    return cls(lengthscale=lengthscale, variance=variance, n_dims=n_dims)
+    engine = MatmulDistances() if config.kernel_engine == "matmul" else DenseKernelComputation()
+    return cls(lengthscale=lengthscale, variance=variance, n_dims=n_dims, compute_engine=engine)
 
 
 def heuristic_kernel(codes, labels_mask, config: GPConfig):

@@ -60,7 +60,9 @@ def test_vmapped_sweep_equals_python_loop(problem, make):
     method = make()
     swept, looped = run_sweep(method, p, seed=3), run_loop(method, p, seed=3)
     np.testing.assert_array_equal(swept.correct, looped.correct)
-    np.testing.assert_allclose(swept.grasps, looped.grasps, atol=1e-3)
+    # Batched and single matrix products sum in other orders: after 100 Adam steps the openings
+    # (pixels) agree to float32 noise, ~1e-3 relative.
+    np.testing.assert_allclose(swept.grasps, looped.grasps, rtol=1e-3, atol=1e-3)
 
 
 def test_results_rescore_and_learn(problem):
