@@ -138,7 +138,7 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--gp-steps", type=int, default=gp.GPConfig.steps)
     ap.add_argument("--inducing", type=int, default=gp.GPConfig.num_inducing)
-    ap.add_argument("--hyperparameters", choices=("shared", "ard"), default=gp.GPConfig.hyperparameters,
+    ap.add_argument("--hyperparameters", choices=("shared", "ard", "fixed"), default=gp.GPConfig.hyperparameters,
                     help="which kernel hyperparameters the ELBO fit learns")
     ap.add_argument("--lengthscale", type=float, default=gp.GPConfig.lengthscale,
                     help="initial lengthscale, x the labels' mean pairwise distance")

@@ -12,7 +12,8 @@ and its expert is the objects' rule: its positives are the rule's labels of each
 Modes, on the same object-wise splits (one test scene per object, seed + r) and the same codes:
 (a) offline: random labels from the pool scenes (``lgps_jax.sweep``, the paper's protocol);
 (b) corrections: the pool scenes come one by one in a random order; the expert corrects wrong
-    selections (the chosen grasp as a negative + one of the scene's positives);
+    selections (the chosen grasp as a negative + one of the scene's positive rectangles, or with
+    ``--expert-positive candidate`` one of its candidates that the metric accepts);
 (c) corrections + active: also one BALD query per scene (``lgps_jax.online``).
 Every candidate and label is encoded once; the rest is GP work on codes (one vmapped call per mode).
 
@@ -95,6 +96,11 @@ def main(argv=None) -> dict:
                     help="stepped offline budgets stop here (default: the smallest pool); the whole pool is always run")
     ap.add_argument("--gp-steps", type=int, default=gp.GPConfig.steps)
     ap.add_argument("--refit-steps", type=int, default=online.OnlineConfig.refit_steps)
+    ap.add_argument("--online-hyperparameters", choices=("fixed", "shared", "ard"),
+                    default=online.OnlineConfig.gp.hyperparameters,
+                    help="kernel hyperparameters of the online sessions' GP (the offline sweep's: gp.GPConfig's default)")
+    ap.add_argument("--expert-positive", choices=("candidate", "label"), default=online.OnlineConfig.expert_positive,
+                    help="a correction's positive: a right candidate of the scene, or one of its positive rectangles")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default=str(REPO / "experiments" / "results"))
     ap.add_argument("--tag", default=None, help="output name (default: online on Cornell, online_sim on sim)")
@@ -120,7 +126,8 @@ def main(argv=None) -> dict:
     label_codes = encode_label_pool(encoder, scenes)
     smallest = smallest_pool(scenes, args.replicates, args.seed)
     top = smallest if args.max_budget is None else min(args.max_budget, smallest)
-    budgets = list(range(0, top + 1, budget_step)) + [ALL]
+    # Every 2 labels up to 20 as well: where the offline curve crosses the 80% level decides the target.
+    budgets = sorted(set(range(0, min(20, top) + 1, 2)) | set(range(0, top + 1, budget_step))) + [ALL]
     problem = build_problem(scenes, candidates, cand_codes, label_codes, budgets, args.replicates, args.seed)
     t_encode = time.perf_counter() - t0
 
@@ -145,8 +152,9 @@ def main(argv=None) -> dict:
     problem_online = online.OnlineProblem.from_sweep(problem)
     traces = {}
     for name, active in (("corrections", False), ("corrections + active (BALD)", True)):
-        config = online.OnlineConfig(gp=dataclasses.replace(gp_config, num_inducing=3 * length),
-                                     refit_steps=args.refit_steps, active=active)
+        session_gp = dataclasses.replace(gp_config, num_inducing=3 * length, hyperparameters=args.online_hyperparameters)
+        config = online.OnlineConfig(gp=session_gp,
+                                     refit_steps=args.refit_steps, active=active, expert_positive=args.expert_positive)
         t = time.perf_counter()
         trace = online.run_sessions(problem_online, streams, problem.test_scenes, config, args.seed)
         timings[f"{name}_seconds"] = time.perf_counter() - t
@@ -170,7 +178,9 @@ def main(argv=None) -> dict:
         target["corrections_ratio"] = target["corrections"] / target["offline_labels"]
     meta = {"machine": machine_info(), "dataset": kind, "root": str(args.root), "n_scenes": len(scenes),
             "timings": timings, "encoder": encoder_name, "replicates": args.replicates, "budget_step": budget_step,
-            "budgets": budgets, "gp_config": dataclasses.asdict(gp_config), "refit_steps": args.refit_steps, "seed": args.seed,
+            "budgets": budgets, "gp_config": dataclasses.asdict(gp_config), "refit_steps": args.refit_steps,
+            "expert_positive": args.expert_positive, "online_hyperparameters": args.online_hyperparameters,
+            "seed": args.seed,
             "stream_length": length, "target_80": target}
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

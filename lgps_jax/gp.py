@@ -51,8 +51,11 @@ class GPConfig:
     Attributes:
       kernel: ``"rbf"`` or ``"matern52"``.
       hyperparameters: ``"shared"`` learns one lengthscale for all latent dimensions and the
-        variance; ``"ard"`` one lengthscale per dimension. With the paper's 10-80 labels, 32 ARD
-        lengthscales overfit the ELBO (measured in ``experiments/results/cornell_sweep_ard.json``).
+        variance; ``"ard"`` one lengthscale per dimension; ``"fixed"`` learns none (the kernel
+        stays at ``lengthscale`` x the labels' mean distance and ``variance``). With the paper's
+        10-80 labels, 32 ARD lengthscales overfit the ELBO
+        (``experiments/results/cornell_sweep_ard.json``); on the biased labels of an online
+        session even one learned lengthscale collapses (``lgps_jax.online``).
       kernel_engine: how kernel matrices are computed: ``"matmul"`` from scaled squared distances
         (:mod:`lgps_jax.kernels`, ~4x faster ELBO gradients on CPU) or ``"pairwise"``, gpjax's
         double-vmap ``DenseKernelComputation`` (the reference, kept for the benchmark).
@@ -66,7 +69,7 @@ class GPConfig:
     """
 
     kernel: Literal["rbf", "matern52"] = "rbf"
-    hyperparameters: Literal["shared", "ard"] = "shared"
+    hyperparameters: Literal["shared", "ard", "fixed"] = "shared"
     kernel_engine: Literal["matmul", "pairwise"] = "matmul"
     num_inducing: int = 128
     steps: int = 100
@@ -130,6 +133,14 @@ def _initial_family(codes, labels_mask, key, config: GPConfig):
     return gpx.variational_families.WhitenedVariationalGaussian(model=posterior, inducing_inputs=z), used
 
 
+def frozen_kernel_gradients(grads, config: GPConfig):
+    """ELBO gradients (a ``WhitenedVariationalGaussian`` pytree) with the kernel's zeroed when
+    ``config.hyperparameters == "fixed"``; unchanged otherwise."""
+    if config.hyperparameters != "fixed":
+        return grads
+    return eqx.tree_at(lambda q: q.model.prior.kernel, grads, replace_fn=lambda k: jax.tree.map(jnp.zeros_like, k))
+
+
 def negative_elbo(q, codes, labels, labels_mask):
     """-ELBO of the classifier on padded labels: codes (N, D), labels (N,) in {0, 1}, mask (N,)."""
     qx = q.condition(None)(codes, covariance="diagonal")
@@ -168,6 +179,7 @@ def fit(codes, labels, labels_mask, key, config: GPConfig = GPConfig()) -> Prefe
         value, grads = jax.value_and_grad(loss)(p)
         grads = eqx.tree_at(lambda q: q.inducing_inputs.value, grads,
                             replace_fn=lambda g: jnp.where(learn_inducing, g, 0.0))
+        grads = frozen_kernel_gradients(grads, config)
         # No label at all: leave the prior untouched (the ELBO is then the KL alone).
         grads = jax.tree.map(lambda g: jnp.where(labels_mask.any(), g, 0.0), grads)
         updates, state = optimizer.update(grads, state, p)

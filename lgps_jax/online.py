@@ -2,12 +2,18 @@
 
 A session walks a stream of scenes. On each the model picks its best candidate; the simulated expert
 accepts it when it matches one of the scene's positive labels (the rectangle metric). When it does
-not, the chosen grasp becomes a negative label and one of the scene's positives (drawn at random:
-Cornell's positives are unranked) a positive label. With ``OnlineConfig.active`` the model also asks
-about one more candidate per scene, the one of largest BALD, and the expert labels it by the same
-metric. Whenever labels were added the classifier is *refit warm* (the optimisation continues from
-the previous parameters for ``refit_steps`` Adam steps) and the test score is measured. The whole session is one
-``jax.lax.scan`` inside ``jax.jit`` (``jax.vmap`` over replicates), working on precomputed codes.
+not, the chosen grasp becomes a negative label and the expert gives a right grasp as a positive
+label: one of the scene's positive rectangles, drawn at random (Cornell's positives are unranked),
+or with ``OnlineConfig.expert_positive="candidate"`` one of the scene's candidates that the metric
+accepts, as a person picks one in the labelling view (``lgps_jax.labeling``). Rectangles are the
+default, measured a little better and steadier (Cornell, 5 replicates, end of stream: corrections
+64.8 +- 5.9 % vs 62.4 +- 13.0 % with candidates; a metric-accepted candidate can be a borderline
+grasp). With
+``OnlineConfig.active`` the model also asks about one more candidate per scene, the one of largest
+BALD, and the expert labels it by the same metric. Whenever labels were added the classifier is
+*refit warm* (the optimisation continues from the previous parameters for ``refit_steps`` Adam
+steps) and the test score is measured. The whole session is one ``jax.lax.scan`` inside
+``jax.jit`` (``jax.vmap`` over replicates), working on precomputed codes.
 
 Warm start without a rebuild: label ``i`` always owns inducing slot ``i`` (``capacity <=
 num_inducing``; empty slots parked far away as in ``lgps_jax.gp``), so the model stays the exact GP
@@ -27,6 +33,7 @@ from __future__ import annotations
 
 import dataclasses
 from functools import partial
+from typing import Literal
 
 import equinox as eqx
 import gpjax as gpx
@@ -55,13 +62,18 @@ class OnlineConfig:
       gp: the classifier; ``gp.num_inducing`` must be at least the label capacity.
       refit_steps: Adam steps of each warm-started update.
       active: also ask about the most uncertain (BALD) candidate of each scene.
+      expert_positive: what a correction adds as the positive: ``"label"``, one of the scene's
+        positive rectangles, or ``"candidate"``, one of its candidates that the metric accepts (a
+        scene without one falls back to a rectangle).
     """
 
-    gp: gp.GPConfig = gp.GPConfig()
-    # Fewer steps leave the warm-started fit short of converged as labels pile up: corrections-only
-    # sessions on Cornell end at 41.6 % (30 steps), 52.0 % (60), 63.2 % (100 = a full fit).
+    # Kernel hyperparameters fixed at the heuristic start: the labels of a session are a biased
+    # sample (its own mistakes as negatives), on which an ELBO-learned lengthscale collapses.
+    # Cornell, 5 replicates: corrections end at 47.2 +- 21.4 % (learned) vs 70.4 +- 3.2 % (fixed).
+    gp: gp.GPConfig = gp.GPConfig(hyperparameters="fixed")
     refit_steps: int = 100
     active: bool = False
+    expert_positive: Literal["label", "candidate"] = "label"
 
 
 def _inducing(codes, labels_mask, num_inducing: int):
@@ -114,6 +126,7 @@ def refit(model: gp.PreferenceGP, codes, labels, labels_mask, config: gp.GPConfi
         grads = jax.grad(loss)(p)
         # Inducing inputs are the labels themselves (exact GP); with no label the prior stays as it is.
         grads = eqx.tree_at(lambda q: q.inducing_inputs.value, grads, replace_fn=jnp.zeros_like)
+        grads = gp.frozen_kernel_gradients(grads, config)
         grads = jax.tree.map(lambda g: jnp.where(labels_mask.any(), g, 0.0), grads)
         updates, state = optimizer.update(grads, state, p)
         return optax.apply_updates(p, updates), state
@@ -243,9 +256,18 @@ def _session(p, stream, tests, key, active, config: OnlineConfig):
         wrong = live & ~right[index]
         before = count
         buf, count = push(buf, count, wrong, codes[index], 0.0, widths[index])
-        pos = jax.random.categorical(k_pos, jnp.where(p["positives_mask"][s], 0.0, -jnp.inf))
-        buf, count = push(buf, count, wrong & p["positives_mask"][s].any(), p["positive_codes"][s, pos], 1.0,
-                          p["positives"][s, pos, 3])
+        k_rect, k_cand = jax.random.split(k_pos)
+        pos = jax.random.categorical(k_rect, jnp.where(p["positives_mask"][s], 0.0, -jnp.inf))
+        pos_code, pos_width = p["positive_codes"][s, pos], p["positives"][s, pos, 3]
+        shown = right & valid
+        if config.expert_positive == "candidate":
+            c = jax.random.categorical(k_cand, jnp.where(shown, 0.0, -jnp.inf))
+            # Its opening: the nearest positive rectangle's (the expert sets the jaws as labelled).
+            gap = jnp.sum(jnp.square(p["positives"][s, :, :2] - p["cand_poses"][s, c, :2]), -1)
+            width = p["positives"][s, jnp.argmin(jnp.where(p["positives_mask"][s], gap, jnp.inf)), 3]
+            pos_code = jnp.where(shown.any(), codes[c], pos_code)
+            pos_width = jnp.where(shown.any(), width, pos_width)
+        buf, count = push(buf, count, wrong & p["positives_mask"][s].any(), pos_code, 1.0, pos_width)
         ask_valid = valid & (jnp.arange(codes.shape[0]) != index)
         ask = jnp.argmax(jnp.where(ask_valid, bald(mean, var), -jnp.inf))
         buf, count = push(buf, count, active & live & ask_valid.any(), codes[ask], right[ask].astype(jnp.float32),

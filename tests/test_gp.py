@@ -30,14 +30,23 @@ def test_separable_toy_data():
     assert bool(jnp.all(var > 0))
 
 
-@pytest.mark.parametrize("hyperparameters, shape", [("shared", ()), ("ard", (4,))])
+@pytest.mark.parametrize("hyperparameters, shape", [("shared", ()), ("ard", (4,)), ("fixed", ())])
 def test_kernel_hyperparameters_learned_as_configured(hyperparameters, shape):
     x, y = _toy()
     config = gp.GPConfig(num_inducing=32, steps=150, hyperparameters=hyperparameters)
-    kernel = gp.fit(x, y, jnp.ones(len(x), bool), jax.random.key(0), config).q.model.prior.kernel
+    model = gp.fit(x, y, jnp.ones(len(x), bool), jax.random.key(0), config)
+    kernel = model.q.model.prior.kernel
     start = gp.heuristic_kernel(x, jnp.ones(len(x), bool), config)
     lengthscale = np.asarray(val(kernel.lengthscale))
     assert lengthscale.shape == shape
+    if hyperparameters == "fixed":
+        # The kernel is the heuristic start; q(u) alone learned (and separates the toy data).
+        # (to float32 rounding: the constrained parameter is stored through a softplus round trip)
+        np.testing.assert_allclose(lengthscale, np.asarray(val(start.lengthscale)), rtol=1e-5)
+        assert float(val(kernel.variance)) == pytest.approx(config.variance, rel=1e-5)
+        xt = jax.random.normal(jax.random.key(7), (300, 4))
+        assert float(jnp.mean((gp.predict(model, xt)[0] > 0.5) == (xt[:, 0] > 0))) > 0.85
+        return
     assert not np.allclose(lengthscale, np.asarray(val(start.lengthscale)))  # the ELBO moved it
     if hyperparameters == "ard":
         # Only x[:, 0] decides the label: its lengthscale ends up the shortest.

@@ -3,6 +3,7 @@ experiment end to end on a few generated simulated scenes."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 
@@ -131,6 +132,24 @@ def test_sessions_learn_from_corrections(active):
     assert np.all(trace.label_y[~trace.label_mask] == 0)
 
 
+@pytest.mark.parametrize("expert_positive", ["candidate", "label"])
+def test_a_correction_adds_the_configured_kind_of_positive(expert_positive):
+    problem, good = _toy_problem()
+    # Rectangle codes unlike any candidate's: each positive label then tells its origin.
+    problem = dataclasses.replace(problem, positive_codes=problem.positive_codes + 10.0)
+    streams, tests = np.arange(8, 18)[None], np.arange(8)[None]
+    config = online.OnlineConfig(gp=gp.GPConfig(num_inducing=30), refit_steps=10, expert_positive=expert_positive)
+    trace = online.run_sessions(problem, streams, tests, config, seed=1)
+    positive = trace.label_mask[0] & (trace.label_y[0] > 0.5)
+    assert positive.sum() == np.diff(trace.corrections[0]).sum() > 0
+    given = trace.label_codes[0][positive]
+    right = problem.cand_codes[8:18][good[8:18]]
+    rectangles = problem.positive_codes[8:18][problem.positives_mask[8:18]]
+    source = right if expert_positive == "candidate" else rectangles
+    # Every positive given is one of the right candidates (or one of the rectangles) of the stream.
+    assert np.all(np.min(np.abs(given[:, None] - source[None]).max(-1), axis=1) < 1e-6)
+
+
 def test_run_sessions_rejects_bad_input():
     problem, _ = _toy_problem()
     config = online.OnlineConfig(gp=gp.GPConfig(num_inducing=16))
@@ -171,7 +190,9 @@ def test_online_experiment_on_a_simulated_dataset(sim_root, tmp_path):
     assert set(saved) == {*MODES, "_meta"}
     meta = saved["_meta"]
     assert (meta["dataset"], meta["n_scenes"], meta["budget_step"], meta["stream_length"]) == ("sim", 6, 4, 3)
-    assert meta["budgets"][:3] == [0, 4, 8] and meta["budgets"][-1] == ALL
+    # Every 2 labels up to 20 (where the 80% level is crossed), then the step of 4.
+    assert meta["budgets"][:6] == [0, 2, 4, 6, 8, 10] and meta["budgets"][-1] == ALL
+    assert (meta["online_hyperparameters"], meta["expert_positive"]) == ("fixed", "label")
     for mode in MODES:
         r = saved[mode]
         labels, mean, std = (np.asarray(r[k]) for k in ("labels", "score_mean", "score_std"))
