@@ -42,6 +42,8 @@ def main(argv=None) -> dict:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--gp-steps", type=int, default=gp.GPConfig.steps,
                     help="Adam steps of the GP fit (1: keep the heuristic kernel, no hyperparameter fit)")
+    ap.add_argument("--hyperparameters", choices=("shared", "ard", "fixed"), default=gp.GPConfig.hyperparameters,
+                    help="kernel hyperparameters the GP fit learns (gp.GPConfig.hyperparameters)")
     ap.add_argument("--backend", choices=("auto", "c", "mjx"), default="auto")
     ap.add_argument("--out", type=Path, default=REPO / "experiments" / "results")
     ap.add_argument("--tag", default="hammer")
@@ -55,7 +57,7 @@ def main(argv=None) -> dict:
         if not Path(path).exists():
             raise SystemExit(f"{path}: no trained VAE there; pass --vae PATH or --tiny")
         encoder, vae = load_encoder(path), str(path)
-    config = DemoConfig(views=args.views, seed=args.seed, gp=gp.GPConfig(steps=args.gp_steps))
+    config = DemoConfig(views=args.views, seed=args.seed, gp=gp.GPConfig(steps=args.gp_steps, hyperparameters=args.hyperparameters))
     backend = auto_backend() if args.backend == "auto" else args.backend
     trial = run_trial(encoder, config, METHODS, backend, args.menagerie_root, progress=lambda xs: tqdm.tqdm(xs, desc="views"))
     print(table(trial, METHODS))
