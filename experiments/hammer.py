@@ -57,7 +57,8 @@ def main(argv=None) -> dict:
         if not Path(path).exists():
             raise SystemExit(f"{path}: no trained VAE there; pass --vae PATH or --tiny")
         encoder, vae = load_encoder(path), str(path)
-    config = DemoConfig(views=args.views, seed=args.seed, gp=gp.GPConfig(steps=args.gp_steps, hyperparameters=args.hyperparameters))
+    config = DemoConfig(views=args.views, seed=args.seed,
+                        gp=gp.GPConfig(steps=args.gp_steps, hyperparameters=args.hyperparameters))
     backend = auto_backend() if args.backend == "auto" else args.backend
     trial = run_trial(encoder, config, METHODS, backend, args.menagerie_root, progress=lambda xs: tqdm.tqdm(xs, desc="views"))
     print(table(trial, METHODS))

@@ -13,7 +13,7 @@ of budgets x replicates in one call:
   ``n <= M`` labels the model is the full GP with inducing points = training points (the paper's
   "a standard GP works under ~500 labels"), and with ``n > M`` it is a true SVGP whose inducing
   inputs are learned;
-* unused inducing slots are parked far away (``_FAR``) where the kernel is exactly 0 against every
+* unused inducing slots are parked far away (:func:`parked_slots`) where the kernel is exactly 0 against every
   code: their block of ``K_zz`` decouples, their whitened ``q(v)`` stays at the prior with zero
   gradient, and the fit equals the unpadded one (``tests/test_gp.py`` checks it).
 
@@ -115,6 +115,11 @@ def heuristic_kernel(codes, labels_mask, config: GPConfig):
     return _kernel(config, lengthscale, jnp.asarray(config.variance, codes.dtype), d)
 
 
+def parked_slots(num_inducing: int, n_dims: int, dtype=jnp.float32) -> jax.Array:
+    """Inducing inputs ``(M, D)`` for slots without a label: far apart and far from every code."""
+    return _FAR * (1.0 + jnp.arange(num_inducing, dtype=dtype))[:, None] * jnp.ones((1, n_dims), dtype)
+
+
 def _initial_family(codes, labels_mask, key, config: GPConfig):
     n, d = codes.shape
     # Valid labels first, in a random order; the first M become the inducing inputs. Each label's
@@ -124,7 +129,7 @@ def _initial_family(codes, labels_mask, key, config: GPConfig):
     slots = order[: config.num_inducing] if n >= config.num_inducing else jnp.concatenate(
         [order, jnp.full((config.num_inducing - n,), -1)])
     used = (slots >= 0) & labels_mask[jnp.clip(slots, 0)]
-    far = _FAR * (1.0 + jnp.arange(config.num_inducing, dtype=codes.dtype))[:, None] * jnp.ones((1, d), codes.dtype)
+    far = parked_slots(config.num_inducing, d, codes.dtype)
     z = jnp.where(used[:, None], codes[jnp.clip(slots, 0)], far)
 
     prior = gpx.gps.Prior(mean_function=gpx.mean_functions.Zero(), kernel=heuristic_kernel(codes, labels_mask, config),

@@ -8,15 +8,14 @@ or with ``OnlineConfig.expert_positive="candidate"`` one of the scene's candidat
 accepts, as a person picks one in the labelling view (``lgps_jax.labeling``). Rectangles are the
 default, measured a little better and steadier (Cornell, 5 replicates, end of stream: corrections
 64.8 +- 5.9 % vs 62.4 +- 13.0 % with candidates; a metric-accepted candidate can be a borderline
-grasp). With
-``OnlineConfig.active`` the model also asks about one more candidate per scene, the one of largest
-BALD, and the expert labels it by the same metric. Whenever labels were added the classifier is
-*refit warm* (the optimisation continues from the previous parameters for ``refit_steps`` Adam
-steps) and the test score is measured. The whole session is one ``jax.lax.scan`` inside
+grasp). With ``OnlineConfig.active`` the model also asks about one more candidate per scene, the
+one of largest BALD, and the expert labels it by the same metric. Whenever labels were added the
+classifier is *refit warm* (the optimisation continues from the previous parameters for
+``refit_steps`` Adam steps) and the test score is measured. The whole session is one ``jax.lax.scan`` inside
 ``jax.jit`` (``jax.vmap`` over replicates), working on precomputed codes.
 
 Warm start without a rebuild: label ``i`` always owns inducing slot ``i`` (``capacity <=
-num_inducing``; empty slots parked far away as in ``lgps_jax.gp``), so the model stays the exact GP
+num_inducing``; empty slots parked far away by ``gp.parked_slots``), so the model stays the exact GP
 on its labels. Because new labels take slots after the old ones, the Cholesky factor of the old
 slots' ``K_zz`` block is unchanged and the whitened ``q(v)`` of the old slots still means the same
 ``q(u)``; the new slots start at the prior, i.e. the previous posterior extended by the prior's
@@ -48,8 +47,6 @@ from lgps_jax.metrics import rectangle_match
 from lgps_jax.select import choose
 from lgps_jax.sweep import SweepProblem
 
-# Inducing slots without a label: as in lgps_jax.gp, far enough for the kernel to be exactly 0.
-_FAR = 1e4
 # sqrt(pi ln 2 / 2): the Gaussian approximation of the binary entropy of a probit (Houlsby et al.).
 _BALD_C = float(np.sqrt(np.pi * np.log(2.0) / 2.0))
 
@@ -69,7 +66,7 @@ class OnlineConfig:
 
     # Kernel hyperparameters fixed at the heuristic start: the labels of a session are a biased
     # sample (its own mistakes as negatives), on which an ELBO-learned lengthscale collapses.
-    # Cornell, 5 replicates: corrections end at 47.2 +- 21.4 % (learned) vs 70.4 +- 3.2 % (fixed).
+    # Cornell, 5 replicates: corrections end at 47.2 +- 21.4 % (learned) vs 64.8 +- 5.9 % (fixed).
     gp: gp.GPConfig = gp.GPConfig(hyperparameters="fixed")
     refit_steps: int = 100
     active: bool = False
@@ -82,7 +79,7 @@ def _inducing(codes, labels_mask, num_inducing: int):
     if n > num_inducing:
         raise ValueError(f"online: {n} label slots for {num_inducing} inducing points; expected capacity <= "
                          "GPConfig.num_inducing (the online model is the exact GP on its labels)")
-    far = _FAR * (1.0 + jnp.arange(num_inducing, dtype=codes.dtype))[:, None] * jnp.ones((1, d), codes.dtype)
+    far = gp.parked_slots(num_inducing, d, codes.dtype)
     return far.at[:n].set(jnp.where(labels_mask[:, None], codes, far[:n]))
 
 
@@ -259,8 +256,8 @@ def _session(p, stream, tests, key, active, config: OnlineConfig):
         k_rect, k_cand = jax.random.split(k_pos)
         pos = jax.random.categorical(k_rect, jnp.where(p["positives_mask"][s], 0.0, -jnp.inf))
         pos_code, pos_width = p["positive_codes"][s, pos], p["positives"][s, pos, 3]
-        shown = right & valid
         if config.expert_positive == "candidate":
+            shown = right & valid
             c = jax.random.categorical(k_cand, jnp.where(shown, 0.0, -jnp.inf))
             # Its opening: the nearest positive rectangle's (the expert sets the jaws as labelled).
             gap = jnp.sum(jnp.square(p["positives"][s, :, :2] - p["cand_poses"][s, c, :2]), -1)
