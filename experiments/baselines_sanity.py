@@ -8,8 +8,8 @@ and on the image centre (what ``fit_and_predict`` does, labels being unknown the
 last ones (no early stopping: the papers pick their best epoch on the test split itself).
 
 ``--bench`` times the three measured design choices, each as a ratio in one process:
-jnp rectangle rendering vs ``cv2.fillPoly``; nearest up-sampling + conv vs ``nnx.ConvTranspose``
-(forward + backward); vmapped runs vs a loop of runs.
+jnp rectangle rendering vs ``cv2.fillPoly``; the sub-pixel transposed convolution vs
+``nnx.ConvTranspose`` vs nearest up-sampling + conv (forward + backward); vmapped runs vs a loop of runs.
 
     python experiments/baselines_sanity.py --root /path/to/cornell --steps 20000          # GPU
     python experiments/baselines_sanity.py --pack .carry/cornell01.npz --steps 20000      # GPU, packed scenes
@@ -35,6 +35,7 @@ import numpy as np
 
 from lgps_jax.baselines import BaselineConfig, predict, stack_rgbd
 from lgps_jax.baselines.fit import _pack
+from lgps_jax.baselines.layers import ConvTranspose
 from lgps_jax.baselines.maps import render_targets
 from lgps_jax.baselines.train import Targets, _step_all, _step_one, make_model, train
 from lgps_jax.data import load_cornell
@@ -148,21 +149,28 @@ def bench(args, scenes) -> dict:
     print(f"render {batch} crops {size}^2: cv2.fillPoly {t_cv2 * 1e3:.2f} ms, jnp {t_jnp * 1e3:.2f} ms "
           f"(ratio {t_jnp / t_cv2:.2f}; jnp also runs inside the jitted step, no host round trip)")
 
-    # GR-ConvNet's first up-sampling layer: 4c -> 2c channels, 56 -> 112 pixels.
-    x = jax.random.normal(jax.random.key(0), (batch, 56, 56, 128))
-    transpose = nnx.ConvTranspose(128, 64, (4, 4), strides=2, rngs=nnx.Rngs(0))
-    resize_conv = nnx.Conv(128, 64, (4, 4), rngs=nnx.Rngs(0))
-
-    def up(layer, transposed):
-        def loss(m):
-            y = m(x) if transposed else m(jnp.repeat(jnp.repeat(x, 2, 1), 2, 2))
-            return jnp.mean(y**2)
-        return nnx.jit(lambda m: nnx.grad(loss)(m))
-
-    t_tr = _time(up(transpose, True), transpose)
-    t_rc = _time(up(resize_conv, False), resize_conv)
-    out["upsampling"] = {"conv_transpose_s": t_tr, "upsample_conv_s": t_rc, "transpose_over_upsample": t_tr / t_rc}
-    print(f"up-sampling fwd+bwd: ConvTranspose {t_tr * 1e3:.1f} ms, upsample+conv {t_rc * 1e3:.1f} ms (ratio {t_tr / t_rc:.2f})")
+    # Up-sampling layers, forward + backward: flax's ConvTranspose, the same function as a sub-pixel
+    # convolution (lgps_jax.baselines.layers.ConvTranspose), and nearest up-sampling + convolution.
+    layers = {"grconvnet_up1": (128, 64, 4, 2, 56), "ggcnn_up3": (16, 32, 9, 3, 100)}
+    out["upsampling"] = {}
+    for name, (c_in, c_out, kernel, stride, side) in layers.items():
+        x = jax.random.normal(jax.random.key(0), (batch, side, side, c_in))
+        candidates = {
+            "flax_conv_transpose": (nnx.ConvTranspose(c_in, c_out, (kernel, kernel), strides=stride, rngs=nnx.Rngs(0)), False),
+            "subpixel": (ConvTranspose(c_in, c_out, kernel, stride, rngs=nnx.Rngs(0)), False),
+            "upsample_conv": (nnx.Conv(c_in, c_out, (kernel, kernel), rngs=nnx.Rngs(0)), True),
+        }
+        row = {"batch": batch, "in": [side, side, c_in], "out_channels": c_out, "kernel": kernel, "stride": stride}
+        for label, (layer, resize) in candidates.items():
+            def loss(m, resize=resize):
+                y = m(jnp.repeat(jnp.repeat(x, stride, 1), stride, 2)) if resize else m(x)
+                return jnp.mean(y**2)
+            row[f"{label}_s"] = _time(nnx.jit(lambda m, loss=loss: nnx.grad(loss)(m)), layer)
+        row["flax_over_subpixel"] = row["flax_conv_transpose_s"] / row["subpixel_s"]
+        row["upsample_conv_over_subpixel"] = row["upsample_conv_s"] / row["subpixel_s"]
+        out["upsampling"][name] = row
+        print(f"{name} fwd+bwd: flax ConvTranspose {row['flax_conv_transpose_s'] * 1e3:.1f} ms, sub-pixel "
+              f"{row['subpixel_s'] * 1e3:.1f} ms, upsample+conv {row['upsample_conv_s'] * 1e3:.1f} ms")
 
     # vmapped runs vs a loop of runs, one training step each, on 4 runs.
     for config in configs(args):

@@ -16,6 +16,8 @@ Writes under ``--out``: ``baselines_sweep.json`` ({method: {budget: {mean, std, 
 ``_meta``), ``baselines_predictions.jsonl`` (one line per method, budget, replicate and test scene, the
 format of ``cornell_predictions.jsonl``; ``score`` is null for GG-CNN / GR-ConvNet) and
 ``baselines_sweep.png`` (with LGPS, Ours-LR and random from ``cornell_sweep.json`` when it is there).
+Methods run in separate calls into the same ``--out`` (same seed, replicates and budgets) are
+merged: a call replaces the methods it runs and keeps the others.
 """
 
 from __future__ import annotations
@@ -171,6 +173,35 @@ def prediction_lines(name: str, problem, result: SweepResult, scene_ids):
                                   "correct": bool(result.correct[b, r, t])})
 
 
+# The _meta fields two runs must share for their methods to sit in one results file.
+_SAME_PROTOCOL = ("seed", "replicates", "budgets", "tiny", "test_scenes", "n_labels")
+
+
+def earlier_methods(out: Path, meta: dict, methods) -> tuple[dict, list[str]]:
+    """Results of other methods already in ``out`` from a run of the same protocol, to keep.
+
+    Lets each method run in its own call (one GPU call per method) into one results file:
+    returns ``({method: summary, "_timings": {...}}, their prediction lines)``, or nothing when
+    there are no earlier results or their protocol differs (they are then overwritten).
+    """
+    file = out / "baselines_sweep.json"
+    if not file.exists():
+        return {}, []
+    earlier = json.loads(file.read_text())
+    earlier_meta = earlier.pop("_meta", {})
+    if any(earlier_meta.get(k) != meta.get(k) for k in _SAME_PROTOCOL):
+        print(f"{file}: earlier results use another protocol; overwriting them", flush=True)
+        return {}, []
+    kept = {m: v for m, v in earlier.items() if m not in methods}
+    lines = []
+    predictions = out / "baselines_predictions.jsonl"
+    if kept and predictions.exists():
+        lines = [line for line in predictions.read_text().splitlines(keepends=True)
+                 if json.loads(line)["method"] in kept]
+    timings = {m: t for m, t in earlier_meta.get("timings", {}).items() if m in kept}
+    return ({**kept, "_timings": timings} if kept else {}), lines
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--root", default=str(REPO.parent / "shared" / "data" / "cornell"))
@@ -234,7 +265,9 @@ def main(argv=None):
             "configs": {m: dataclasses.asdict(c) for m, c in configs.items()},
             "test_scenes": problem.test_scenes.tolist(), "n_labels": int(len(pool.grasps))}
     scene_ids = [s.scene_id for s in scenes]
+    kept, kept_lines = earlier_methods(out, meta, methods)
     with open(out / "baselines_predictions.jsonl", "w") as f:
+        f.writelines(kept_lines)
         for name, result in results.items():
             f.writelines(line + "\n" for line in prediction_lines(name, problem, result, scene_ids))
     lgps_file = out / "cornell_sweep.json"
@@ -244,9 +277,12 @@ def main(argv=None):
         # Same seed and replicates must give cornell_sweep.py's own test scenes (its run, its data).
         meta["test_scenes_match_cornell_sweep_json"] = lgps_meta["test_scenes"] == meta["test_scenes"]
         print(f"test scenes match {lgps_file.name}: {meta['test_scenes_match_cornell_sweep_json']}", flush=True)
-    payload = {**summary, "_meta": meta}
+    if kept:
+        print(f"kept earlier results of {sorted(kept)} from {out / 'baselines_sweep.json'}", flush=True)
+        meta["timings"] = {**kept.pop("_timings"), **timings}
+    payload = {**kept, **summary, "_meta": meta}
     (out / "baselines_sweep.json").write_text(json.dumps(payload, indent=1))
-    plot({**lgps, **summary}, problem, out / "baselines_sweep.png")
+    plot({**lgps, **kept, **summary}, problem, out / "baselines_sweep.png")
     return payload
 
 

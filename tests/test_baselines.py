@@ -13,6 +13,7 @@ from flax import nnx
 from lgps_jax.baselines import BaselineConfig, Labels, fallback_grasps, fit_and_predict, make_model, stack_rgbd
 from lgps_jax.baselines.augment import crop_transform, make_example, warp
 from lgps_jax.baselines.fit import _split_positives, checked_labels
+from lgps_jax.baselines.layers import ConvTranspose
 from lgps_jax.baselines.maps import decode, gaussian_blur, render_targets, transform_grasps
 from lgps_jax.baselines.train import Targets, train
 from lgps_jax.geometry import DEFAULT_HEIGHT, grasp_to_rect, wrap_angle
@@ -30,6 +31,21 @@ def test_network_maps_have_input_size(config, channels):
     assert np.isfinite(np.asarray(out)).all()
     # Two different inputs must give two different outputs (the network is not constant).
     assert float(jnp.abs(out[0] - out[1]).max()) > 1e-4
+
+
+@pytest.mark.parametrize("kernel, stride", [(3, 2), (5, 2), (9, 3), (4, 2), (4, 3), (2, 2), (9, 1)])
+def test_subpixel_transposed_convolution_equals_flax_conv_transpose(kernel, stride):
+    ours = ConvTranspose(3, 5, kernel, stride, rngs=nnx.Rngs(0))
+    ours.bias[...] = jnp.arange(5.0)
+    reference = nnx.ConvTranspose(3, 5, (kernel, kernel), strides=stride, padding="SAME", rngs=nnx.Rngs(1))
+    reference.kernel[...], reference.bias[...] = ours.kernel[...], ours.bias[...]
+    x = jax.random.normal(jax.random.key(2), (2, 7, 6, 3))
+    out = ours(x)
+    assert out.shape == (2, 7 * stride, 6 * stride, 5)
+    np.testing.assert_allclose(out, reference(x), atol=1e-5)
+    # Same gradients with respect to the kernel: training sees the same function.
+    grad = lambda m: nnx.grad(lambda m: jnp.sum(jnp.sin(m(x))))(m).kernel[...]
+    np.testing.assert_allclose(grad(ours), grad(reference), atol=1e-4)
 
 
 def test_paper_sized_networks_have_the_papers_weight_counts():

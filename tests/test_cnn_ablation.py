@@ -135,3 +135,11 @@ def test_tiny_sweep_writes_all_methods_for_every_budget(cornell_root, tmp_path):
         assert 100 * np.mean([l["correct"] for l in mine]) == pytest.approx(payload[method]["10"]["mean"])
     assert all(l["height"] == DEFAULT_HEIGHT for l in lines)
     assert (tmp_path / "baselines_sweep.png").stat().st_size > 10_000
+
+    # A call that runs one method into the same folder replaces it and keeps the others.
+    main(["--tiny", "--root", str(cornell_root), "--out", str(tmp_path), "--methods", "GG-CNN"])
+    merged = json.loads((tmp_path / "baselines_sweep.json").read_text())
+    assert {m: merged[m] for m in METHODS if m != "GG-CNN"} == {m: payload[m] for m in METHODS if m != "GG-CNN"}
+    assert set(merged["_meta"]["timings"]) == set(METHODS)
+    again = [json.loads(line) for line in (tmp_path / "baselines_predictions.jsonl").read_text().splitlines()]
+    assert sorted(map(json.dumps, again)) == sorted(map(json.dumps, lines))  # tiny GG-CNN is seeded: same lines

@@ -6,8 +6,9 @@ convolutions with batch norm; two up-sampling layers back to 2c and c channels (
 and a last 9x9 layer, linear like theirs; then 2x2 heads for [quality, cos 2theta, sin 2theta,
 width], here one 4-channel convolution. c = 32 in the paper (~1.9M weights).
 
-Up-sampling is nearest up-sampling + convolution with the kernel sizes of their transposed
-convolutions (4, 4, 9), for the reasons given in :mod:`lgps_jax.baselines.ggcnn`. Batch-norm
+The two stride-2 up-sampling layers are their 4x4 transposed convolutions, computed as sub-pixel
+convolutions (:class:`lgps_jax.baselines.layers.ConvTranspose`); their last 9x9 transposed
+convolution has stride 1, i.e. it is a convolution. Batch-norm
 momentum 0.9 is PyTorch's default 0.1 written flax's way. Their optional dropout before the heads
 is left out.
 """
@@ -17,7 +18,7 @@ from __future__ import annotations
 import jax
 from flax import nnx
 
-from lgps_jax.baselines.ggcnn import INIT, upsample
+from lgps_jax.baselines.layers import INIT, ConvTranspose
 
 
 def _bn(features: int, rngs: nnx.Rngs) -> nnx.BatchNorm:
@@ -50,9 +51,9 @@ class GRConvNet(nnx.Module):
         self.conv3 = nnx.Conv(2 * c, 4 * c, (4, 4), strides=2, kernel_init=INIT, rngs=rngs)
         self.bn3 = _bn(4 * c, rngs)
         self.residual = nnx.List([ResidualBlock(4 * c, rngs=rngs) for _ in range(n_residual)])
-        self.up1 = nnx.Conv(4 * c, 2 * c, (4, 4), kernel_init=INIT, rngs=rngs)
+        self.up1 = ConvTranspose(4 * c, 2 * c, 4, 2, rngs=rngs)
         self.bn4 = _bn(2 * c, rngs)
-        self.up2 = nnx.Conv(2 * c, c, (4, 4), kernel_init=INIT, rngs=rngs)
+        self.up2 = ConvTranspose(2 * c, c, 4, 2, rngs=rngs)
         self.bn5 = _bn(c, rngs)
         self.conv6 = nnx.Conv(c, c, (9, 9), kernel_init=INIT, rngs=rngs)
         self.head = nnx.Conv(c, 4, (2, 2), kernel_init=INIT, rngs=rngs)
@@ -63,6 +64,6 @@ class GRConvNet(nnx.Module):
         x = jax.nn.relu(self.bn3(self.conv3(x)))
         for block in self.residual:
             x = block(x)
-        x = jax.nn.relu(self.bn4(self.up1(upsample(x, 2))))
-        x = jax.nn.relu(self.bn5(self.up2(upsample(x, 2))))
+        x = jax.nn.relu(self.bn4(self.up1(x)))
+        x = jax.nn.relu(self.bn5(self.up2(x)))
         return self.head(self.conv6(x))
