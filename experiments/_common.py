@@ -27,6 +27,27 @@ def load_scenes(root: str | Path | None = None, pack: str | Path | None = None):
         return load_cornell(root or DEFAULT_CORNELL)
 
 
+def experiment_encoder(vae: str | Path | None, tiny: bool, camera=None):
+    """The encoder an experiment runs with and its name for the results: ``(Encoder, str)``.
+
+    ``tiny``: an untrained 16-px encoder (smoke runs). Else the VAE at ``vae``, by default the
+    committed Cornell VAE for Cornell scenes (``camera`` None) and ``lgps_jax.demo.default_vae()``
+    for simulated ones; a missing file stops the script with the fix. With a sim ``camera`` the
+    encoder's pixel size is set for that camera (``lgps_jax.demo.for_camera``).
+    """
+    from lgps_jax.demo import default_vae, for_camera, tiny_encoder
+    from lgps_jax.select import DEFAULT_VAE, load_encoder
+
+    if tiny:
+        encoder, name = tiny_encoder(), "tiny (untrained)"
+    else:
+        path = Path(vae or (DEFAULT_VAE if camera is None else default_vae()))
+        if not path.is_file():
+            raise SystemExit(f"{path}: no trained VAE there; pass --vae PATH or --tiny")
+        encoder, name = load_encoder(path), str(path)
+    return (encoder if camera is None else for_camera(encoder, camera)), name
+
+
 def scene_parts(scene) -> tuple[np.ndarray, dict]:
     """The part image ``(H, W)`` (-1 = background) and the sim JSON of a simulated scene."""
     import cv2

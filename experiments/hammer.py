@@ -27,11 +27,10 @@ import lgps_jax.sim  # noqa: F401  (MUJOCO_GL before mujoco)  # isort: skip
 
 import tqdm
 
-from experiments._common import REPO, machine_info
+from experiments._common import REPO, experiment_encoder, machine_info
 from lgps_jax import gp
-from lgps_jax.demo import (METHODS, DemoConfig, auto_backend, contact_sheet, default_vae, run_trial, summary, table,
-                           tiny_encoder)
-from lgps_jax.select import load_encoder
+from lgps_jax.demo import (METHODS, DemoConfig, auto_backend, contact_sheet, default_vae, run_trial, summary,
+                           table)
 
 
 def main(argv=None) -> dict:
@@ -50,13 +49,8 @@ def main(argv=None) -> dict:
     ap.add_argument("--menagerie-root", type=Path, default=None, help="else MENAGERIE_ROOT")
     args = ap.parse_args(argv)
 
-    if args.tiny:
-        encoder, vae = tiny_encoder(), "tiny (untrained)"
-    else:
-        path = args.vae or default_vae()
-        if not Path(path).exists():
-            raise SystemExit(f"{path}: no trained VAE there; pass --vae PATH or --tiny")
-        encoder, vae = load_encoder(path), str(path)
+    # The demo's trial builds its own camera-matched encoder from this one (for_camera inside).
+    encoder, vae = experiment_encoder(args.vae or default_vae(), args.tiny)
     config = DemoConfig(views=args.views, seed=args.seed,
                         gp=gp.GPConfig(steps=args.gp_steps, hyperparameters=args.hyperparameters))
     backend = auto_backend() if args.backend == "auto" else args.backend

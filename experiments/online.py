@@ -28,30 +28,20 @@ import argparse
 import dataclasses
 import json
 import time
-import warnings
 from pathlib import Path
 
 import lgps_jax  # noqa: F401  (XLA flags before jax)
 import numpy as np
 
-from experiments._common import (DEFAULT_CORNELL, REPO, finish_percent_plot, load_scenes, machine_info,
-                                 scene_candidates, sim_camera, smallest_pool)
+from experiments._common import (DEFAULT_CORNELL, REPO, experiment_encoder, finish_percent_plot, load_scenes,
+                                 machine_info, scene_candidates, sim_camera, smallest_pool)
 from lgps_jax import gp, online
-from lgps_jax.demo import default_vae, for_camera, tiny_encoder
 from lgps_jax.encoding import encode_label_pool, encode_scene_grasps
-from lgps_jax.select import DEFAULT_VAE, Encoder, load_encoder
+from lgps_jax.select import DEFAULT_VAE
 from lgps_jax.sweep import ALL, build_problem, lgps_method, run_sweep
 
 # Per dataset kind: candidate cache, offline budget step, output name.
 DEFAULTS = {"cornell": ("cornell_candidates.npz", 20, "online"), "sim": ("sim_candidates.npz", 4, "online_sim")}
-
-
-def encoder_for(path: str) -> tuple[Encoder, str]:
-    """The VAE at ``path``; without it (before the committed VAE lands) a tiny untrained one, said so."""
-    if Path(path).is_file():
-        return load_encoder(path), str(path)
-    warnings.warn(f"{path} not found: using a tiny UNTRAINED encoder; the figures are not LGPS's")
-    return tiny_encoder(), f"tiny untrained encoder ({path} missing)"
 
 
 def step_curve(n_labels: np.ndarray, score: np.ndarray, grid: np.ndarray) -> np.ndarray:
@@ -116,12 +106,7 @@ def main(argv=None) -> dict:
     budget_step = budget_step if args.budget_step is None else args.budget_step
     tag = args.tag or tag
     candidates = scene_candidates(scenes, args.candidates or REPO / "experiments" / "cache" / cache, args.root)
-    if args.tiny:
-        encoder, encoder_name = tiny_encoder(), "tiny (untrained)"
-    else:
-        encoder, encoder_name = encoder_for(args.vae or str(DEFAULT_VAE if camera is None else default_vae()))
-    if camera is not None:
-        encoder = for_camera(encoder, camera)
+    encoder, encoder_name = experiment_encoder(args.vae, args.tiny, camera)
     cand_codes = encode_scene_grasps(encoder, scenes, candidates)
     label_codes = encode_label_pool(encoder, scenes)
     smallest = smallest_pool(scenes, args.replicates, args.seed)

@@ -31,15 +31,14 @@ import lgps_jax.sim  # noqa: F401  (MUJOCO_GL before mujoco)  # isort: skip
 
 import numpy as np
 
-from experiments._common import (REPO, finish_percent_plot, load_scenes, machine_info, scene_candidates,
-                                 scene_parts, sim_camera, smallest_pool)
+from experiments._common import (REPO, experiment_encoder, finish_percent_plot, load_scenes, machine_info,
+                                 scene_candidates, scene_parts, sim_camera, smallest_pool)
 from experiments.cornell_sweep import summarise, timed, write_predictions
 from lgps_jax import gp
 from lgps_jax.candidates import CandidateConfig, segment
-from lgps_jax.demo import DemoConfig, default_vae, for_camera, parts_at, tiny_encoder
+from lgps_jax.demo import DemoConfig, parts_at
 from lgps_jax.encoding import encode_label_pool, encode_scene_grasps
 from lgps_jax.logreg import LogRegConfig
-from lgps_jax.select import load_encoder
 from lgps_jax.sweep import ALL, build_problem, lgps_method, logreg_method, random_method, run_sweep
 
 PAPER = {"LGPS (paper, real dataset)": [(24, 74.0), (96, 93.57)], "GR-ConvNet (paper)": [(300, 75.0)],
@@ -104,12 +103,7 @@ def main(argv=None):
     iou = [float((m & (p >= 0)).sum() / max((m | (p >= 0)).sum(), 1))
            for s, (p, _) in zip(scenes, meta) for m in [segment(s.rgb, s.depth, CandidateConfig())]]
     print(f"{len(scenes)} scenes, {sum(map(len, candidates))} candidates, generator mask IoU {np.mean(iou):.3f}")
-    if args.tiny:
-        encoder, vae = tiny_encoder(), "tiny (untrained)"
-    else:
-        vae = str(args.vae or default_vae())
-        encoder = load_encoder(vae)
-    encoder = for_camera(encoder, camera)
+    encoder, vae = experiment_encoder(args.vae, args.tiny, camera)
     t0 = time.perf_counter()
     cand_codes = encode_scene_grasps(encoder, scenes, candidates)
     label_codes = encode_label_pool(encoder, scenes)
