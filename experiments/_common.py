@@ -44,7 +44,9 @@ def experiment_encoder(vae: str | Path | None, tiny: bool, camera=None):
         path = Path(vae or (DEFAULT_VAE if camera is None else default_vae()))
         if not path.is_file():
             raise SystemExit(f"{path}: no trained VAE there; pass --vae PATH or --tiny")
-        encoder, name = load_encoder(path), str(path)
+        # Repository paths are written relative to it: results name the file, not this machine.
+        name = str(path.resolve().relative_to(REPO)) if path.resolve().is_relative_to(REPO) else str(path)
+        encoder = load_encoder(path)
     return (encoder if camera is None else for_camera(encoder, camera)), name
 
 

@@ -10,9 +10,14 @@ generator's first candidate (with LGPS's opening on that view, so only where the
 ``DemoConfig.part_tolerance`` px). "Lifted": a Panda executing it in physics ends with the hammer
 >= 10 cm up between its fingers (``lgps_jax.sim.outcome``).
 
-Writes ``experiments/results/hammer.json`` ({"views", "preferred", "lifted", "shape_only": {...}},
-per-view details, timings, machine) and ``hammer.png`` (LGPS's choices coloured by outcome; the
-shape-only choices' sheets as ``hammer_random.png``, ``hammer_first.png``). Paper: 19/21 preferred.
+The paper reports one trial; ``--trials`` (5 by default) repeats the whole test with other seeds
+(another labelled drop, so other labels, and 21 other new views), since one trial's count moves by
+several views from seed to seed.
+
+Writes ``experiments/results/hammer.json`` ({"views", "trials", "lgps" / "shape_only": counts per
+trial and their mean and std, "per_trial": labels, per-view choices, outcomes and timings, config,
+machine}) and ``hammer.png`` (the first trial's LGPS choices coloured by outcome; the shape-only
+choices' sheets as ``hammer_random.png``, ``hammer_first.png``). Paper: 19/21 preferred.
 """
 
 from __future__ import annotations
@@ -25,12 +30,39 @@ from pathlib import Path
 import lgps_jax  # noqa: F401  (XLA flags before jax)
 import lgps_jax.sim  # noqa: F401  (MUJOCO_GL before mujoco)  # isort: skip
 
+import numpy as np
 import tqdm
 
 from experiments._common import REPO, experiment_encoder, machine_info
-from lgps_jax import gp
 from lgps_jax.demo import (METHODS, DemoConfig, auto_backend, contact_sheet, default_vae, run_trial, summary,
                            table)
+
+
+def trial_record(trial, counts: dict, seed: int) -> dict:
+    """One trial's labels, per-view choices and outcomes, and timings."""
+    names = trial.scene.obj.part_names
+    return {
+        "seed": seed,
+        "counts": counts,
+        "labels": {"grasps": trial.labels.tolist(), "is_positive": [True, False], "view_seed": trial.label_view.seed},
+        "per_view": [{"seed": r.view.seed, "n_candidates": r.n_candidates,
+                      **{m: {"grasp": r.grasps[m].tolist(), "part": names[r.parts[m]] if r.parts[m] >= 0 else None,
+                             "preferred": r.preferred[m], **r.outcome[m]} for m in METHODS}}
+                     for r in trial.results],
+        "seconds": trial.seconds,
+    }
+
+
+def across_trials(counts: list[dict]) -> dict:
+    """Per method: each count's values over the trials and their mean and std."""
+    out = {}
+    for m in METHODS:
+        out[m] = {}
+        for key in ("preferred", "lifted", "preferred_and_lifted"):
+            values = [c[m][key] for c in counts]
+            out[m][key] = values
+            out[m][f"{key}_mean"], out[m][f"{key}_std"] = float(np.mean(values)), float(np.std(values))
+    return out
 
 
 def main(argv=None) -> dict:
@@ -38,54 +70,60 @@ def main(argv=None) -> dict:
     ap.add_argument("--vae", type=Path, default=None, help="trained VAE (default: lgps_jax.demo.default_vae())")
     ap.add_argument("--tiny", action="store_true", help="untrained 16-px encoder instead of a trained VAE")
     ap.add_argument("--views", type=int, default=21)
+    ap.add_argument("--trials", type=int, default=5,
+                    help="independent trials (labelled view, labels and new views), seeds --seed, --seed + 1, ...")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--gp-steps", type=int, default=gp.GPConfig.steps,
+    ap.add_argument("--gp-steps", type=int, default=DemoConfig.gp.steps,
                     help="Adam steps of the GP fit (1: keep the heuristic kernel, no hyperparameter fit)")
-    ap.add_argument("--hyperparameters", choices=("shared", "ard", "fixed"), default=gp.GPConfig.hyperparameters,
-                    help="kernel hyperparameters the GP fit learns (gp.GPConfig.hyperparameters)")
+    ap.add_argument("--hyperparameters", choices=("shared", "ard", "fixed"), default=DemoConfig.gp.hyperparameters,
+                    help="kernel hyperparameters the GP fit learns (gp.GPConfig.hyperparameters; "
+                         "default: lgps_jax.demo.DemoConfig's)")
     ap.add_argument("--backend", choices=("auto", "c", "mjx"), default="auto")
     ap.add_argument("--out", type=Path, default=REPO / "experiments" / "results")
     ap.add_argument("--tag", default="hammer")
     ap.add_argument("--menagerie-root", type=Path, default=None, help="else MENAGERIE_ROOT")
     args = ap.parse_args(argv)
+    if args.trials < 1:
+        raise SystemExit(f"--trials {args.trials}: expected >= 1")
 
     # The demo's trial builds its own camera-matched encoder from this one (for_camera inside).
     encoder, vae = experiment_encoder(args.vae or default_vae(), args.tiny)
-    config = DemoConfig(views=args.views, seed=args.seed,
-                        gp=gp.GPConfig(steps=args.gp_steps, hyperparameters=args.hyperparameters))
+    gp_config = dataclasses.replace(DemoConfig.gp, steps=args.gp_steps, hyperparameters=args.hyperparameters)
     backend = auto_backend() if args.backend == "auto" else args.backend
-    trial = run_trial(encoder, config, METHODS, backend, args.menagerie_root, progress=lambda xs: tqdm.tqdm(xs, desc="views"))
-    print(table(trial, METHODS))
-    counts = summary(trial, METHODS)
-    names = trial.scene.obj.part_names
+    trials, counts = [], []
+    for t in range(args.trials):
+        config = DemoConfig(views=args.views, seed=args.seed + t, gp=gp_config)
+        trial = run_trial(encoder, config, METHODS, backend, args.menagerie_root,
+                          progress=lambda xs, t=t: tqdm.tqdm(xs, desc=f"trial {t + 1}/{args.trials}"))
+        print(table(trial, METHODS))
+        trials.append(trial)
+        counts.append(summary(trial, METHODS))
+    over = across_trials(counts)
     payload = {
-        "views": len(trial.results),
-        "preferred": counts["LGPS"]["preferred"],
-        "lifted": counts["LGPS"]["lifted"],
-        "preferred_and_lifted": counts["LGPS"]["preferred_and_lifted"],
-        "shape_only": {m: counts[m] for m in METHODS if m != "LGPS"},
-        "lgps": counts["LGPS"],
-        "paper": {"preferred": 19, "views": 21},
-        "object": trial.scene.obj.name,
+        "views": args.views,
+        "trials": args.trials,
+        "lgps": over["LGPS"],
+        "shape_only": {m: over[m] for m in METHODS if m != "LGPS"},
+        "paper": {"preferred": 19, "views": 21, "trials": 1},
+        "object": trials[0].scene.obj.name,
         "vae": vae,
         "backend": backend,
-        "labels": {"grasps": trial.labels.tolist(), "is_positive": [True, False],
-                   "view_seed": trial.label_view.seed},
-        "per_view": [{"seed": r.view.seed, "n_candidates": r.n_candidates,
-                      **{m: {"grasp": r.grasps[m].tolist(), "part": names[r.parts[m]] if r.parts[m] >= 0 else None,
-                             "preferred": r.preferred[m], **r.outcome[m]} for m in METHODS}}
-                     for r in trial.results],
-        "config": {"part_tolerance_px": config.part_tolerance, "gp": dataclasses.asdict(config.gp),
+        "per_trial": [trial_record(tr, c, args.seed + t) for t, (tr, c) in enumerate(zip(trials, counts))],
+        "config": {"part_tolerance_px": config.part_tolerance, "gp": dataclasses.asdict(gp_config),
                    "outcome": dataclasses.asdict(config.outcome)},
-        "seconds": trial.seconds,
         "machine": machine_info(),
     }
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / f"{args.tag}.json").write_text(json.dumps(payload, indent=1))
-    contact_sheet(trial, "LGPS", args.out / f"{args.tag}.png")
+    # Contact sheets of the first trial.
+    contact_sheet(trials[0], "LGPS", args.out / f"{args.tag}.png")
     for m in METHODS[1:]:
-        contact_sheet(trial, m, args.out / f"{args.tag}_{m}.png")
-    print(json.dumps({k: payload[k] for k in ("views", "preferred", "lifted", "shape_only", "vae", "backend")}, indent=1))
+        contact_sheet(trials[0], m, args.out / f"{args.tag}_{m}.png")
+    for m in METHODS:
+        o = over[m]
+        print(f"{m:7s} preferred {o['preferred']} (mean {o['preferred_mean']:.1f} +- {o['preferred_std']:.1f} "
+              f"of {args.views}), lifted {o['lifted']} (mean {o['lifted_mean']:.1f})")
+    print(f"vae {vae}, backend {backend}, GP hyperparameters {gp_config.hyperparameters}")
     return payload
 
 

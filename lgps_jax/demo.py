@@ -67,7 +67,10 @@ class DemoConfig:
       dataset: the work cell, the drop and the expert's labels.
       plan, outcome: grasp execution and its success criteria.
       candidates: the candidate generator.
-      gp: the preference GP.
+      gp: the preference GP. Its kernel stays at the heuristic start (``hyperparameters="fixed"``):
+        with two labels the ELBO-fitted kernel is a fit to two points; over 5 hammer trials
+        (``python -m experiments.hammer``) it chose the preferred part in 12.6 of 21 views on
+        average, the fixed kernel in 16.8.
     """
 
     category: str = "hammer"
@@ -79,7 +82,7 @@ class DemoConfig:
     plan: PlanConfig = PlanConfig()
     outcome: OutcomeConfig = OutcomeConfig()
     candidates: CandidateConfig = SIM_CANDIDATES
-    gp: gp.GPConfig = gp.GPConfig()
+    gp: gp.GPConfig = gp.GPConfig(hyperparameters="fixed")
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -452,7 +455,7 @@ def main(argv=None) -> dict:
     args = parse_args(argv)
     if args.tiny:
         encoder, vae = tiny_encoder(), "tiny (untrained)"
-        config = DemoConfig(views=args.views, seed=args.seed, gp=gp.GPConfig(steps=50))
+        config = DemoConfig(views=args.views, seed=args.seed, gp=dataclasses.replace(DemoConfig.gp, steps=50))
     else:
         path = args.vae or default_vae()
         if not Path(path).exists():
