@@ -214,7 +214,11 @@ def plot(results: dict, path: Path) -> None:
             ax.set_ylim(0, 1)
             ax.legend(fontsize=8)
         else:
-            ratios = {k: next(v[r] for r in v if "_over_" in r) for k, v in results["bench"].items()}
+            ratios = {}
+            for key, value in results["bench"].items():
+                rows = value.items() if key == "upsampling" else [(key, value)]
+                for name, row in rows:
+                    ratios.update({f"{name}: {r}": row[r] for r in row if "_over_" in r})
             ax.barh(list(ratios), list(ratios.values()))
             ax.axvline(1.0, color="k", lw=0.8)
             ax.set_xlabel("time ratio (see JSON for which over which)")

@@ -10,10 +10,11 @@ convolution of about ``k / s`` taps; the layer stacks the phases' tap sets, zero
 window, into one kernel.
 
 Why not ``nnx.ConvTranspose`` itself: XLA lowers it to a convolution over the zero-dilated input,
-``s * s`` times the work, and its backward pass was 32x slower than a plain convolution on CPU
-(``experiments/baselines_sanity.py --bench``). Why not nearest up-sampling + convolution (the
-earlier choice): it keeps the ``k x k`` kernel at the *high* resolution, ``s * s`` times the
-multiply-adds of the transposed convolution (GG-CNN's last 9x9, stride-3 layer: 9x).
+``s * s`` times the work. Why not nearest up-sampling + convolution (the earlier choice): it keeps
+the ``k x k`` kernel at the *high* resolution, ``s * s`` times the multiply-adds too. Forward +
+backward on the 2-core CPU, batch 8 (``experiments/baselines_sanity.py --bench``): GG-CNN's 9x9
+stride-3 layer 8.0 s (flax), 2.8 s (up-sample + conv), 0.36 s (this); GR-ConvNet's first 4x4
+stride-2 layer 8.8 s, 0.75 s, 0.34 s.
 """
 
 from __future__ import annotations

@@ -109,7 +109,7 @@ def runs_in_parallel(config) -> bool:
     ``config`` is any training config with a ``vmap_runs`` field (``BaselineConfig``, ``CNNConfig``).
 
     ``config.vmap_runs`` decides; None means vmap on accelerators, loop on CPU, where XLA turns a
-    vmap over weights into grouped convolutions ~7x slower than a loop of plain ones (measured by
+    vmap over weights into grouped convolutions 3-7x slower than a loop of plain ones (measured by
     ``experiments/baselines_sanity.py --bench``).
     """
     return config.vmap_runs if config.vmap_runs is not None else jax.default_backend() != "cpu"
