@@ -2,7 +2,7 @@
 
     python -m experiments.online                        # Cornell, committed VAE, 5 replicates
     python -m experiments.online --replicates 2 --budget-step 40   # quicker
-    python -m experiments.online --root /tmp/simds --vae experiments/cache/vae_sim_cpu_small.msgpack
+    python -m experiments.online --root /tmp/simds --max-budget 200   # simulated dataset, same VAE
 
 The dataset's kind comes from its files (``experiments._common.sim_camera``): a simulated one
 (``experiments/make_sim_dataset.py``) is read as ``experiments/sim_sweep.py`` reads it -- the
