@@ -74,7 +74,7 @@ def main(argv=None) -> dict:
                     help="independent trials (labelled view, labels and new views), seeds --seed, --seed + 1, ...")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--gp-steps", type=int, default=DemoConfig.gp.steps,
-                    help="Adam steps of the GP fit (1: keep the heuristic kernel, no hyperparameter fit)")
+                    help="Adam steps of the GP fit (q(u), and the kernel unless --hyperparameters fixed)")
     ap.add_argument("--hyperparameters", choices=("shared", "ard", "fixed"), default=DemoConfig.gp.hyperparameters,
                     help="kernel hyperparameters the GP fit learns (gp.GPConfig.hyperparameters; "
                          "default: lgps_jax.demo.DemoConfig's)")
