@@ -30,11 +30,11 @@ import numpy as np
 from experiments._common import (REPO, finish_percent_plot, load_scenes, machine_info, scene_candidates,
                                  smallest_pool)
 from lgps_jax import gp
-from lgps_jax.encoding import encode_label_pool, encode_scene_grasps
+from lgps_jax.encoding import LabelJitter, encode_label_copies, encode_label_pool, encode_scene_grasps
 from lgps_jax.logreg import LogRegConfig
 from lgps_jax.select import DEFAULT_VAE, load_encoder
 from lgps_jax.sweep import (ALL, build_problem, lgps_method, load_problem, logreg_method, random_method, run_loop,
-                            run_sweep, save_problem)
+                            run_sweep, save_problem, with_label_copies)
 
 PAPER = {"LGPS (paper, full Cornell)": [(16, 66.0), (68, 76.0), (80, 80.0), (344, 89.5)],
          "GR-ConvNet (paper)": [(68, 55.0)], "GG-CNN (paper)": [(68, 49.0)], "random (paper)": [(0, 29.0)]}
@@ -57,9 +57,13 @@ def build(args) -> tuple:
     else:
         budgets = list(range(0, largest + 1, args.budget_step)) + [ALL]
     problem = build_problem(scenes, candidates, cand_codes, label_codes, budgets, args.replicates, args.seed)
+    if args.label_copies:
+        jitter = LabelJitter(copies=args.label_copies, seed=args.seed)
+        problem = with_label_copies(problem, encode_label_copies(encoder, scenes, jitter))
+        print(f"each label trains with {args.label_copies} jittered copies ({jitter})", flush=True)
     scene_ids = [s.scene_id for s in scenes]
     return problem, scene_ids, {"encode_seconds": t_encode, "n_candidates": int(sum(len(c) for c in candidates)),
-                                "n_labels": int(len(label_codes))}
+                                "n_labels": int(len(label_codes)), "label_copies": args.label_copies}
 
 
 def timed(fn, *args):
@@ -148,7 +152,11 @@ def main(argv=None):
     ap.add_argument("--steady", action="store_true", help="time a second call of each (compile excluded)")
     ap.add_argument("--out", default=str(REPO / "experiments" / "results"))
     ap.add_argument("--tag", default="cornell")
+    ap.add_argument("--label-copies", type=int, default=0,
+                    help="train each label with this many jittered copies (lgps_jax.encoding.LabelJitter)")
     args = ap.parse_args(argv)
+    if args.label_copies and args.problem:
+        raise SystemExit("--label-copies encodes new copies of the labels: use it without --problem")
 
     info = {}
     if args.problem:

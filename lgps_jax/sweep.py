@@ -120,6 +120,27 @@ def build_problem(scenes, candidates, cand_codes, label_codes, budgets, n_replic
     )
 
 
+def with_label_copies(problem: SweepProblem, copy_codes) -> SweepProblem:
+    """The same sweep where every drawn label brings all its codes ``copy_codes (L, K, D)``.
+
+    Label ``l`` becomes training points ``l * K ... l * K + K - 1`` with its class and opening, and
+    every draw and its mask take all K (``lgps_jax.encoding.encode_label_copies`` makes the codes:
+    the label itself, then jittered copies). Budgets still count labels, not codes.
+    """
+    copy_codes = np.asarray(copy_codes, np.float32)
+    n_labels, k = copy_codes.shape[:2]
+    if copy_codes.ndim != 3 or n_labels != len(problem.label_codes):
+        raise ValueError(f"with_label_copies: copy codes of shape {copy_codes.shape}; expected "
+                         f"({len(problem.label_codes)}, K, D), one row per label of the problem")
+    index = problem.label_index[..., None] * k + np.arange(k)
+    return dataclasses.replace(
+        problem, label_codes=copy_codes.reshape(n_labels * k, -1),
+        label_y=np.repeat(problem.label_y, k), label_openings=np.repeat(problem.label_openings, k),
+        label_scene=np.repeat(problem.label_scene, k), label_index=index.reshape(*index.shape[:2], -1),
+        label_mask=np.repeat(problem.label_mask, k, axis=-1),
+    )
+
+
 @dataclasses.dataclass(frozen=True)
 class SweepResult:
     """Per (budget, replicate, test scene): ``correct`` bool, chosen ``grasps`` (5,), their ``scores``."""

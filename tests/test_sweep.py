@@ -9,8 +9,10 @@ import pytest
 
 from lgps_jax import gp
 from lgps_jax.data import label_pool, load_cornell
+from lgps_jax.encoding import LabelJitter, jitter_grasps
 from lgps_jax.metrics import rectangle_match
-from lgps_jax.sweep import ALL, build_problem, lgps_method, load_problem, logreg_method, random_method, run_loop, run_sweep, save_problem
+from lgps_jax.sweep import (ALL, build_problem, lgps_method, load_problem, logreg_method, random_method, run_loop,
+                            run_sweep, save_problem, with_label_copies)
 
 CONFIG = gp.GPConfig(num_inducing=16, steps=40)
 
@@ -92,3 +94,33 @@ def test_problem_round_trip(problem, tmp_path):
     np.savez(tmp_path / "bad.npz", x=np.zeros(3))
     with pytest.raises(ValueError, match="lacks arrays"):
         load_problem(tmp_path / "bad.npz")
+
+
+def test_label_copies_bring_every_code_of_each_drawn_label(problem):
+    scenes, p = problem
+    pool = label_pool(scenes, np.arange(len(scenes)))
+    grasps = jitter_grasps(pool.grasps, LabelJitter(copies=2, shift=3.0, turn_std=0.1, seed=1))
+    assert grasps.shape == (len(pool.grasps), 3, 5)
+    np.testing.assert_array_equal(grasps[:, 0], pool.grasps)  # copy 0 is the label itself
+    moved = grasps[:, 1:] - grasps[:, :1]
+    assert np.abs(moved[..., :2]).max() <= 3.0 and np.abs(moved[..., 3:]).max() == 0  # same opening and jaw
+    assert 0.05 < moved[..., 2].std() < 0.15
+    codes = np.stack([_features(grasps[:, k]) for k in range(3)], axis=1)
+    q = with_label_copies(p, codes)
+    for b in range(len(p.budgets)):
+        for r in range(2):
+            drawn = p.label_index[b, r][p.label_mask[b, r]]
+            expanded = q.label_index[b, r][q.label_mask[b, r]]
+            assert expanded.tolist() == [3 * l + k for l in drawn for k in range(3)]
+            np.testing.assert_array_equal(q.label_codes[expanded].reshape(-1, 3, 4), codes[drawn])
+            np.testing.assert_array_equal(q.label_y[expanded], np.repeat(p.label_y[drawn], 3))
+            np.testing.assert_array_equal(q.label_openings[expanded], np.repeat(p.label_openings[drawn], 3))
+    np.testing.assert_array_equal(q.budget_size, p.budget_size)  # budgets still count labels
+    # One copy (the label alone) is the problem itself.
+    same = with_label_copies(p, p.label_codes[:, None])
+    for field in ("label_codes", "label_index", "label_mask", "label_y"):
+        np.testing.assert_array_equal(getattr(same, field), getattr(p, field))
+    with pytest.raises(ValueError, match="one row per label"):
+        with_label_copies(p, codes[:-1])
+    with pytest.raises(ValueError, match="LabelJitter"):
+        LabelJitter(copies=-1)
