@@ -30,7 +30,7 @@ import numpy as np
 from experiments._common import (REPO, finish_percent_plot, load_scenes, machine_info, scene_candidates,
                                  smallest_pool)
 from lgps_jax import gp
-from lgps_jax.encoding import LabelJitter, encode_label_copies, encode_label_pool, encode_scene_grasps
+from lgps_jax.encoding import LabelJitter, encode_label_copies, encode_scene_grasps
 from lgps_jax.logreg import LogRegConfig
 from lgps_jax.select import DEFAULT_VAE, load_encoder
 from lgps_jax.sweep import (ALL, build_problem, lgps_method, load_problem, logreg_method, random_method, run_loop,
@@ -46,7 +46,10 @@ def build(args) -> tuple:
     encoder = load_encoder(args.vae)
     t0 = time.perf_counter()
     cand_codes = encode_scene_grasps(encoder, scenes, candidates)
-    label_codes = encode_label_pool(encoder, scenes)
+    # Each label's own code first, then its jittered copies (none by default).
+    jitter = LabelJitter(copies=args.label_copies, seed=args.seed)
+    copy_codes = encode_label_copies(encoder, scenes, jitter)
+    label_codes = copy_codes[:, 0]
     t_encode = time.perf_counter() - t0
     print(f"encoded {sum(len(c) for c in cand_codes)} candidates and {len(label_codes)} labels in {t_encode:.1f} s",
           flush=True)
@@ -58,8 +61,7 @@ def build(args) -> tuple:
         budgets = list(range(0, largest + 1, args.budget_step)) + [ALL]
     problem = build_problem(scenes, candidates, cand_codes, label_codes, budgets, args.replicates, args.seed)
     if args.label_copies:
-        jitter = LabelJitter(copies=args.label_copies, seed=args.seed)
-        problem = with_label_copies(problem, encode_label_copies(encoder, scenes, jitter))
+        problem = with_label_copies(problem, copy_codes)
         print(f"each label trains with {args.label_copies} jittered copies ({jitter})", flush=True)
     scene_ids = [s.scene_id for s in scenes]
     return problem, scene_ids, {"encode_seconds": t_encode, "n_candidates": int(sum(len(c) for c in candidates)),

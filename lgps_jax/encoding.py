@@ -32,15 +32,6 @@ def encode_scene_grasps(encoder: Encoder, scenes, grasps_per_scene, batch: int =
     return out
 
 
-def encode_label_pool(encoder: Encoder, scenes) -> np.ndarray:
-    """Codes ``(L, D)`` of every label of ``label_pool(scenes, all scenes)``, in the pool's order
-    (the ``label_codes`` of ``lgps_jax.sweep.build_problem``)."""
-    pool = label_pool(scenes, np.arange(len(scenes)))
-    per_scene = encode_scene_grasps(encoder, scenes, [pool.grasps[pool.scene_index == i] for i in range(len(scenes))])
-    # label_pool orders labels scene by scene, so concatenating per-scene codes keeps its order.
-    return np.concatenate(per_scene)
-
-
 @dataclasses.dataclass(frozen=True)
 class LabelJitter:
     """Extra training codes per label: its rectangle moved by a small random shift and turn.
@@ -75,6 +66,12 @@ def jitter_grasps(grasps, jitter: LabelJitter) -> np.ndarray:
     return np.concatenate([grasps[:, None], copies], axis=1)
 
 
+def encode_label_pool(encoder: Encoder, scenes) -> np.ndarray:
+    """Codes ``(L, D)`` of every label of ``label_pool(scenes, all scenes)``, in the pool's order
+    (the ``label_codes`` of ``lgps_jax.sweep.build_problem``)."""
+    return encode_label_copies(encoder, scenes, LabelJitter())[:, 0]
+
+
 def encode_label_copies(encoder: Encoder, scenes, jitter: LabelJitter) -> np.ndarray:
     """Codes ``(L, 1 + copies, D)`` of every label of ``label_pool(scenes, all scenes)`` and of its
     jittered copies, in the pool's order (for ``lgps_jax.sweep.with_label_copies``)."""
@@ -83,4 +80,5 @@ def encode_label_copies(encoder: Encoder, scenes, jitter: LabelJitter) -> np.nda
     k = grasps.shape[1]
     per_scene = encode_scene_grasps(
         encoder, scenes, [grasps[pool.scene_index == i].reshape(-1, 5) for i in range(len(scenes))])
+    # label_pool orders labels scene by scene, so concatenating per-scene codes keeps its order.
     return np.concatenate(per_scene).reshape(len(pool.grasps), k, -1)
