@@ -70,7 +70,7 @@ class DemoConfig:
       gp: the preference GP. Its kernel stays at the heuristic start (``hyperparameters="fixed"``):
         with two labels the ELBO-fitted kernel is a fit to two points; over 5 hammer trials
         (``python -m experiments.hammer``) it chose the preferred part in 12.6 of 21 views on
-        average, the fixed kernel in 16.8.
+        average, the fixed kernel in 16.6 (experiments/results/hammer.json, hammer_shared.json).
     """
 
     category: str = "hammer"
