@@ -6,7 +6,9 @@
 
 Protocol (Fleytoux et al.): one test scene per object, labels drawn from the other scenes'
 positive and negative rectangles; budgets 0, 10, 20, ... and the whole pool; 5 replicates, each with
-its own split seed and label draw. Every (budget, replicate) fit of a method runs vmapped in one
+its own split seed and label draw. Each label trains with its copies (``lgps_jax.label_jitter``: 4
+jittered copies and every one also turned by pi, by default; ``--label-copies 0 --no-half-turn``
+for the labels alone); budgets count labels. A ``--problem`` file carries its own copies. Every (budget, replicate) fit of a method runs vmapped in one
 ``jax.jit`` call; the same fits are also run as a Python loop of jitted single fits in the same
 process for the speed ratio.
 
@@ -27,14 +29,14 @@ import lgps_jax  # noqa: F401  (XLA flags before jax)
 import jax
 import numpy as np
 
-from experiments._common import (REPO, finish_percent_plot, load_scenes, machine_info, scene_candidates,
-                                 smallest_pool)
+from experiments._common import (REPO, add_jitter_arguments, finish_percent_plot, label_jitter, load_scenes,
+                                 machine_info, scene_candidates, smallest_pool)
 from lgps_jax import gp
-from lgps_jax.encoding import LabelJitter, encode_label_copies, encode_scene_grasps
+from lgps_jax.data import label_pool
+from lgps_jax.encoding import encode_problem
 from lgps_jax.logreg import LogRegConfig
 from lgps_jax.select import DEFAULT_VAE, load_encoder
-from lgps_jax.sweep import (ALL, build_problem, lgps_method, load_problem, logreg_method, random_method, run_loop,
-                            run_sweep, save_problem, with_label_copies)
+from lgps_jax.sweep import ALL, lgps_method, load_problem, logreg_method, random_method, run_loop, run_sweep, save_problem
 
 PAPER = {"LGPS (paper, full Cornell)": [(16, 66.0), (68, 76.0), (80, 80.0), (344, 89.5)],
          "GR-ConvNet (paper)": [(68, 55.0)], "GG-CNN (paper)": [(68, 49.0)], "random (paper)": [(0, 29.0)]}
@@ -44,28 +46,20 @@ def build(args) -> tuple:
     scenes = load_scenes(args.root, args.pack)
     candidates = scene_candidates(scenes, args.candidates, args.root)
     encoder = load_encoder(args.vae)
-    t0 = time.perf_counter()
-    cand_codes = encode_scene_grasps(encoder, scenes, candidates)
-    # Each label's own code first, then its jittered copies (none by default).
-    jitter = LabelJitter(copies=args.label_copies, seed=args.seed)
-    copy_codes = encode_label_copies(encoder, scenes, jitter)
-    label_codes = copy_codes[:, 0]
-    t_encode = time.perf_counter() - t0
-    print(f"encoded {sum(len(c) for c in cand_codes)} candidates and {len(label_codes)} labels in {t_encode:.1f} s",
-          flush=True)
     # Budgets run in steps up to the smallest replicate's pool; "all" takes each replicate's whole pool.
     largest = min(smallest_pool(scenes, args.replicates, args.seed), args.max_budget)
     if args.budgets:
         budgets = [ALL if b == "all" else int(b) for b in args.budgets.split(",")]
     else:
         budgets = list(range(0, largest + 1, args.budget_step)) + [ALL]
-    problem = build_problem(scenes, candidates, cand_codes, label_codes, budgets, args.replicates, args.seed)
-    if args.label_copies:
-        problem = with_label_copies(problem, copy_codes)
-        print(f"each label trains with {args.label_copies} jittered copies ({jitter})", flush=True)
+    jitter = label_jitter(args)
+    problem, t_encode = encode_problem(encoder, scenes, candidates, budgets, args.replicates, args.seed, jitter)
+    n_labels = len(label_pool(scenes, np.arange(len(scenes))).grasps)
+    print(f"encoded {sum(len(c) for c in candidates)} candidates and {n_labels} labels x {jitter.codes_per_label} "
+          f"({jitter}) in {t_encode:.1f} s", flush=True)
     scene_ids = [s.scene_id for s in scenes]
     return problem, scene_ids, {"encode_seconds": t_encode, "n_candidates": int(sum(len(c) for c in candidates)),
-                                "n_labels": int(len(label_codes)), "label_copies": args.label_copies}
+                                "n_labels": int(n_labels), "label_jitter": dataclasses.asdict(jitter)}
 
 
 def timed(fn, *args):
@@ -154,11 +148,8 @@ def main(argv=None):
     ap.add_argument("--steady", action="store_true", help="time a second call of each (compile excluded)")
     ap.add_argument("--out", default=str(REPO / "experiments" / "results"))
     ap.add_argument("--tag", default="cornell")
-    ap.add_argument("--label-copies", type=int, default=0,
-                    help="train each label with this many jittered copies (lgps_jax.encoding.LabelJitter)")
+    add_jitter_arguments(ap)
     args = ap.parse_args(argv)
-    if args.label_copies and args.problem:
-        raise SystemExit("--label-copies encodes new copies of the labels: use it without --problem")
 
     info = {}
     if args.problem:

@@ -36,9 +36,10 @@ import numpy as np
 from experiments._common import (DEFAULT_CORNELL, REPO, experiment_encoder, finish_percent_plot, load_scenes,
                                  machine_info, scene_candidates, sim_camera, smallest_pool)
 from lgps_jax import gp, online
-from lgps_jax.encoding import encode_label_pool, encode_scene_grasps
+from lgps_jax.encoding import encode_problem
+from lgps_jax.label_jitter import LabelJitter
 from lgps_jax.select import DEFAULT_VAE
-from lgps_jax.sweep import ALL, build_problem, lgps_method, run_sweep
+from lgps_jax.sweep import ALL, lgps_method, run_sweep
 
 # Per dataset kind: candidate cache, offline budget step, output name.
 DEFAULTS = {"cornell": ("cornell_candidates.npz", 20, "online"), "sim": ("sim_candidates.npz", 4, "online_sim")}
@@ -107,13 +108,13 @@ def main(argv=None) -> dict:
     tag = args.tag or tag
     candidates = scene_candidates(scenes, args.candidates or REPO / "experiments" / "cache" / cache, args.root)
     encoder, encoder_name = experiment_encoder(args.vae, args.tiny, camera)
-    cand_codes = encode_scene_grasps(encoder, scenes, candidates)
-    label_codes = encode_label_pool(encoder, scenes)
     smallest = smallest_pool(scenes, args.replicates, args.seed)
     top = smallest if args.max_budget is None else min(args.max_budget, smallest)
     # Every 2 labels up to 20 as well: where the offline curve crosses the 80% level decides the target.
     budgets = sorted(set(range(0, min(20, top) + 1, 2)) | set(range(0, top + 1, budget_step))) + [ALL]
-    problem = build_problem(scenes, candidates, cand_codes, label_codes, budgets, args.replicates, args.seed)
+    # Labels train alone, without copies: the online model is the exact GP with one inducing slot
+    # per label (lgps_jax.online), and the offline curve it is measured against must learn alike.
+    problem, _ = encode_problem(encoder, scenes, candidates, budgets, args.replicates, args.seed, LabelJitter.off())
     t_encode = time.perf_counter() - t0
 
     results, timings = {}, {"encode_seconds": t_encode}

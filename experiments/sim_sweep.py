@@ -8,7 +8,8 @@ object, 5 replicates, budgets 0, 4, 8, ... and the whole pool; every fit of a me
 compiled call; stepped budgets up to ``--max-budget``, 96 by default: every
 budget up to the whole pool of ~1000 labels is ~500 fits, too many for a 2-core CPU). Candidates come from the generator with its defaults (it segments the renders:
 mean IoU 0.91 with the part masks, printed below), without Cornell's MOG2 backgrounds. Codes use
-the VAE's encoder with the sim camera's pixel size (``lgps_jax.demo.for_camera``).
+the VAE's encoder with the sim camera's pixel size (``lgps_jax.demo.for_camera``); labels train
+with their copies as in the Cornell sweep (``--label-copies``, ``--half-turn``).
 
 Correctness two ways: the rectangle metric against the rule's positives (``correct``), and the
 part rule (``on_rule``: the grasp centre on a part the category's rule allows, within
@@ -23,7 +24,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import time
 from pathlib import Path
 
 import lgps_jax  # noqa: F401  (XLA flags before jax)
@@ -31,15 +31,16 @@ import lgps_jax.sim  # noqa: F401  (MUJOCO_GL before mujoco)  # isort: skip
 
 import numpy as np
 
-from experiments._common import (REPO, experiment_encoder, finish_percent_plot, load_scenes, machine_info,
-                                 scene_candidates, scene_parts, sim_camera, smallest_pool)
+from experiments._common import (REPO, add_jitter_arguments, experiment_encoder, finish_percent_plot, label_jitter,
+                                 load_scenes, machine_info, scene_candidates, scene_parts, sim_camera, smallest_pool)
 from experiments.cornell_sweep import summarise, timed, write_predictions
 from lgps_jax import gp
 from lgps_jax.candidates import CandidateConfig, segment
 from lgps_jax.demo import DemoConfig, parts_at
-from lgps_jax.encoding import encode_label_pool, encode_scene_grasps
+from lgps_jax.data import label_pool
+from lgps_jax.encoding import encode_problem
 from lgps_jax.logreg import LogRegConfig
-from lgps_jax.sweep import ALL, build_problem, lgps_method, logreg_method, random_method, run_sweep
+from lgps_jax.sweep import ALL, lgps_method, logreg_method, random_method, run_sweep
 
 PAPER = {"LGPS (paper, real dataset)": [(24, 74.0), (96, 93.57)], "GR-ConvNet (paper)": [(300, 75.0)],
          "GG-CNN (paper)": [(300, 60.0)]}
@@ -94,6 +95,7 @@ def main(argv=None):
     ap.add_argument("--gp-steps", type=int, default=gp.GPConfig.steps)
     ap.add_argument("--out", default=str(REPO / "experiments" / "results"))
     ap.add_argument("--tag", default="sim")
+    add_jitter_arguments(ap)
     args = ap.parse_args(argv)
 
     scenes = load_scenes(args.root)
@@ -104,14 +106,12 @@ def main(argv=None):
            for s, (p, _) in zip(scenes, meta) for m in [segment(s.rgb, s.depth, CandidateConfig())]]
     print(f"{len(scenes)} scenes, {sum(map(len, candidates))} candidates, generator mask IoU {np.mean(iou):.3f}")
     encoder, vae = experiment_encoder(args.vae, args.tiny, camera)
-    t0 = time.perf_counter()
-    cand_codes = encode_scene_grasps(encoder, scenes, candidates)
-    label_codes = encode_label_pool(encoder, scenes)
-    t_encode = time.perf_counter() - t0
     smallest = smallest_pool(scenes, args.replicates, args.seed)
     budgets = (list(range(0, min(smallest, args.max_budget) + 1, args.budget_step)) + [ALL] if args.budgets is None
                else [ALL if b == "all" else min(int(b), smallest) for b in args.budgets])
-    problem = build_problem(scenes, candidates, cand_codes, label_codes, budgets, args.replicates, args.seed)
+    jitter = label_jitter(args)
+    problem, t_encode = encode_problem(encoder, scenes, candidates, budgets, args.replicates, args.seed, jitter)
+    n_labels = len(label_pool(scenes, np.arange(len(scenes))).grasps)
 
     gp_config = gp.GPConfig(steps=args.gp_steps)
     methods = {"LGPS": lgps_method(gp_config), "Ours-LR": logreg_method(LogRegConfig(), gp_config),
@@ -142,7 +142,8 @@ def main(argv=None):
     payload = {**summary, "_meta": {"timings": timings, "machine": machine_info(), "vae": vae,
                                     "gp_config": dataclasses.asdict(gp_config), "replicates": args.replicates,
                                     "seed": args.seed, "encode_seconds": t_encode, "generator_mask_iou": float(np.mean(iou)),
-                                    "n_candidates": int(sum(map(len, candidates))), "n_labels": int(len(label_codes)),
+                                    "n_candidates": int(sum(map(len, candidates))), "n_labels": int(n_labels),
+                                    "label_jitter": dataclasses.asdict(jitter),
                                     "part_tolerance_px": tol, "test_scenes": problem.test_scenes.tolist(),
                                     "root": str(args.root)}}
     (out / f"{args.tag}_sweep.json").write_text(json.dumps(payload, indent=1))

@@ -26,6 +26,7 @@ import numpy as np
 from lgps_jax.checkpoint import CheckpointError
 from lgps_jax.candidates import NoObjectError
 from lgps_jax.data import DataError
+from lgps_jax.label_jitter import LabelJitter
 from lgps_jax.labels import LabelStoreError
 
 MODEL_KIND = "lgps_model"
@@ -49,7 +50,6 @@ def save_model(path, model, vae: str | Path, gp_config, meta: dict) -> None:
 
     tree = {"classifier": model.classifier, "opening": model.opening}
     checkpoint.save(path, MODEL_KIND, tree, {"vae": str(Path(vae).resolve()), "gp_config": dataclasses.asdict(gp_config),
-                                             "n_labels": int(model.opening.codes.shape[0]),
                                              "latent_dim": int(model.opening.codes.shape[1]), **meta})
 
 
@@ -63,7 +63,7 @@ def load_model(path, vae: str | Path | None = None):
     meta = checkpoint.read_meta(path, MODEL_KIND)
     try:
         config = gp.GPConfig(**meta["gp_config"])
-        n, d = int(meta["n_labels"]), int(meta["latent_dim"])
+        n, d = config.num_inducing, int(meta["latent_dim"])  # the fitted shapes depend on M and D alone
     except (KeyError, TypeError, ValueError) as e:
         raise CheckpointError(f"model {path} has unusable meta: {e}") from e
     encoder = load_encoder(vae or meta["vae"])
@@ -158,11 +158,14 @@ def cmd_fit(args) -> int:
     scenes = [_read_scene(path, _depth_next_to(path)) for path in grouped]
     encoder = load_encoder(args.vae)
     config = gp.GPConfig(steps=args.steps, num_inducing=args.inducing)
+    jitter = LabelJitter(copies=args.label_copies, half_turn=args.half_turn, seed=args.seed)
     model = fit_model(encoder, scenes, [g for g, _ in grouped.values()], [p for _, p in grouped.values()], config,
-                      args.seed)
+                      args.seed, jitter)
     n_pos = sum(label.positive for label in labels)
     save_model(args.out, model, args.vae, config, {"store": str(Path(args.store).resolve()), "scenes": len(scenes),
-                                                   "positives": n_pos, "negatives": len(labels) - n_pos})
+                                                   "positives": n_pos, "negatives": len(labels) - n_pos,
+                                                   "label_jitter": dataclasses.asdict(jitter),
+                                                   "n_codes": len(labels) * jitter.codes_per_label})
     print(f"{args.out}: fitted on {len(labels)} labels ({n_pos} positive) from {len(scenes)} scenes")
     return 0
 
@@ -325,6 +328,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="model file to write")
     p.add_argument("--steps", type=int, default=gp.GPConfig.steps, help="Adam steps of the GP fit")
     p.add_argument("--inducing", type=int, default=gp.GPConfig.num_inducing, help="inducing points")
+    p.add_argument("--label-copies", type=int, default=LabelJitter.copies,
+                   help=f"jittered training copies per label (lgps_jax.label_jitter; default {LabelJitter.copies})")
+    p.add_argument("--half-turn", action=argparse.BooleanOptionalAction, default=LabelJitter.half_turn,
+                   help="also train every label and copy turned by pi")
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(run=cmd_fit)
 

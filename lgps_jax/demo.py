@@ -32,6 +32,7 @@ from lgps_jax import gp
 from lgps_jax.candidates import CandidateConfig, NoObjectError
 from lgps_jax.data.scene import Scene
 from lgps_jax.geometry import grasp_to_rect
+from lgps_jax.label_jitter import LabelJitter
 from lgps_jax.patches import PatchConfig
 from lgps_jax.select import DEFAULT_VAE, Encoder, fit_model, grasp_height, load_encoder, select
 from lgps_jax.sim.dataset import DatasetConfig, SimView, make_view
@@ -71,6 +72,7 @@ class DemoConfig:
         with two labels the ELBO-fitted kernel is a fit to two points; over 5 hammer trials
         (``python -m experiments.hammer``) it chose the preferred part in 12.6 of 21 views on
         average, the fixed kernel in 16.6 (experiments/results/hammer.json, hammer_shared.json).
+      label_jitter: the two labels' training copies (``fit_model``'s ``jitter``).
     """
 
     category: str = "hammer"
@@ -83,6 +85,7 @@ class DemoConfig:
     outcome: OutcomeConfig = OutcomeConfig()
     candidates: CandidateConfig = SIM_CANDIDATES
     gp: gp.GPConfig = gp.GPConfig(hyperparameters="fixed")
+    label_jitter: LabelJitter = LabelJitter()
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -271,7 +274,8 @@ def run_trial(encoder: Encoder, config: DemoConfig = DemoConfig(), methods=("LGP
         f"(drop seed {label_view.seed}) with {len(label_view.positives)} positives and {len(label_view.negatives)} "
         f"negatives; the demo keeps the positive nearest the centre of mass (on "
         f"{obj.part_names[label_parts[0]]!r}) and the negative farthest from it (on {obj.part_names[label_parts[1]]!r})")
-    model = fit_model(encoder, [to_scene(label_view, "view00")], [labels], [is_positive], config.gp, config.seed)
+    model = fit_model(encoder, [to_scene(label_view, "view00")], [labels], [is_positive], config.gp, config.seed,
+                      config.label_jitter)
     execute = make_executor(scene, len(methods), config.plan, config.outcome, backend)
     seconds = {"setup": time.perf_counter() - t0, "select": 0.0, "physics": 0.0, "render": 0.0}
     results = []

@@ -19,7 +19,7 @@ of budgets x replicates in one call:
 
 Opening regressor: a GP regression on the positive labels' openings (prior mean = their mean, or a
 configured default without positives), sharing the classifier's learned kernel, solved in closed
-form with the same masking.
+form with the same masking (subset of regressors on M of the positives: exact up to M of them).
 """
 
 from __future__ import annotations
@@ -91,8 +91,8 @@ class OpeningGP(eqx.Module):
     """A fitted opening regressor: GP-regression weights on the labels' codes."""
 
     kernel: gpx.kernels.AbstractKernel
-    codes: jax.Array  # (N, D) labels' latent codes
-    weights: jax.Array  # (N,) closed-form weights, 0 off positives
+    codes: jax.Array  # (M, D) regressor inputs: codes of up to M positives, the rest parked far away
+    weights: jax.Array  # (M,) closed-form weights, 0 on parked slots
     mean: jax.Array  # () prior mean opening (pixels)
 
 
@@ -108,7 +108,8 @@ def heuristic_kernel(codes, labels_mask, config: GPConfig):
     m = labels_mask.astype(codes.dtype)
     pair = m[:, None] * m[None, :] * (1.0 - jnp.eye(n))
     sq = jnp.sum(jnp.square(codes), -1)
-    dist = jnp.sqrt(jnp.maximum(sq[:, None] + sq[None, :] - 2.0 * codes @ codes.T, 0.0) + 1e-12)
+    gram = jnp.matmul(codes, codes.T, precision=jax.lax.Precision.HIGHEST)  # not TF32: see lgps_jax.kernels
+    dist = jnp.sqrt(jnp.maximum(sq[:, None] + sq[None, :] - 2.0 * gram, 0.0) + 1e-12)
     mean_dist = jnp.where(pair.sum() > 0, jnp.sum(pair * dist) / jnp.maximum(pair.sum(), 1.0), jnp.sqrt(2.0 * d))
     shape = (d,) if config.hyperparameters == "ard" else ()
     lengthscale = jnp.full(shape, config.lengthscale * mean_dist, codes.dtype)
@@ -194,6 +195,13 @@ def fit(codes, labels, labels_mask, key, config: GPConfig = GPConfig()) -> Prefe
     return PreferenceGP(q=eqx.combine(params, static))
 
 
+def _priority(n: int) -> jax.Array:
+    """A fixed random order of ``n`` slots; slot ``i``'s rank key depends on ``i`` alone, so padding a
+    label set changes nobody's order."""
+    key = jax.random.key(0)
+    return jax.vmap(lambda i: jax.random.uniform(jax.random.fold_in(key, i)))(jnp.arange(n))
+
+
 @partial(jax.jit, static_argnames="config")
 def fit_opening(codes, openings, positive_mask, kernel, config: GPConfig = GPConfig()) -> OpeningGP:
     """GP regression of the openings ``(N,)`` of the masked-in positives on their codes ``(N, D)``.
@@ -201,18 +209,39 @@ def fit_opening(codes, openings, positive_mask, kernel, config: GPConfig = GPCon
     ``kernel`` gives the correlation structure (the classifier's learned kernel,
     ``model.q.model.prior.kernel``); the signal variance is the openings' own, the prior mean their
     mean (``config.default_opening`` without positives), the noise ``config.opening_noise`` of it.
+
+    Subset of regressors on ``M = config.num_inducing`` of the positives (a fixed random choice,
+    the rest of the ``M`` slots parked far away): the predictive mean uses every positive, in
+    ``O(N M^2)`` time and ``O(N M)`` memory, and equals exact GP regression while there are at most
+    ``M`` positives. Exact regression needs ``N x N``: with label copies (10 codes per label) a
+    few thousand labels' matrices no longer fit in memory once vmapped over a sweep.
     """
     codes = jnp.asarray(codes, jnp.float32)
     openings = jnp.asarray(openings, jnp.float32)
+    n, d = codes.shape
     m = positive_mask.astype(jnp.float32)
     count = m.sum()
     mean = jnp.where(count > 0, jnp.sum(m * openings) / jnp.maximum(count, 1.0), config.default_opening)
-    spread = jnp.sum(m * jnp.square(openings - mean)) / jnp.maximum(count, 1.0)
-    spread = jnp.maximum(spread, 1.0)  # one positive, or all equal: still a proper prior (1 px^2)
-    corr = kernel.gram(codes).as_matrix() / val(kernel.variance)
-    k = spread * corr * m[:, None] * m[None, :] + jnp.diag(1.0 - m) + config.opening_noise * spread * jnp.eye(codes.shape[0])
-    weights = jsp.linalg.cho_solve(jsp.linalg.cho_factor(k, lower=True), m * (openings - mean))
-    return OpeningGP(kernel=kernel, codes=codes, weights=weights * m * spread, mean=mean)
+
+    slots = jnp.argsort(jnp.where(positive_mask, _priority(n), 2.0))[: config.num_inducing]
+    if n < config.num_inducing:
+        slots = jnp.concatenate([slots, jnp.full((config.num_inducing - n,), -1)])
+    used = (slots >= 0) & positive_mask[jnp.clip(slots, 0)]
+    far = parked_slots(config.num_inducing, d, codes.dtype)
+    z = jnp.where(used[:, None], codes[jnp.clip(slots, 0)], far)
+
+    # mean(x) = mean + c(x, Z) (nu C_zz + C_zx C_xz)^-1 C_zx r with correlations c = k / variance,
+    # noise ratio nu and residuals r; through C_zz = L L^T, A = L^-1 C_zx and B = I + A A^T / nu
+    # (eigenvalues >= 1) the weights are L^-T B^-1 A r / nu, stable in float32 for thousands of codes.
+    variance = val(kernel.variance)
+    eye = jnp.eye(config.num_inducing)
+    lzz = jnp.linalg.cholesky(kernel.gram(z).as_matrix() / variance + config.jitter * eye)
+    a = jsp.linalg.solve_triangular(lzz, kernel.cross_covariance(z, codes) / variance * m[None, :], lower=True)
+    nu = config.opening_noise
+    b = jsp.linalg.cho_factor(eye + a @ a.T / nu, lower=True)
+    inner = jsp.linalg.cho_solve(b, a @ (m * (openings - mean))) / nu
+    weights = jsp.linalg.solve_triangular(lzz.T, inner, lower=False)
+    return OpeningGP(kernel=kernel, codes=z, weights=weights * used, mean=mean)
 
 
 @jax.jit

@@ -34,7 +34,11 @@ def _profile(kernel, d2: jax.Array) -> jax.Array:
 def _scaled_sq_distances(kernel, x: jax.Array, y: jax.Array) -> jax.Array:
     lengthscale = val(kernel.lengthscale)
     x, y = x / lengthscale, y / lengthscale
-    d2 = jnp.sum(jnp.square(x), -1)[:, None] + jnp.sum(jnp.square(y), -1)[None, :] - 2.0 * x @ y.T
+    # Full float32 products: the expansion cancels large terms, and the TF32 products that GPUs use
+    # for float32 by default (10-bit mantissa) turned the far-parked slots' distances into noise
+    # (NaN scores with few labels on an H100; CPUs compute the same in float32 either way).
+    xy = jnp.matmul(x, y.T, precision=jax.lax.Precision.HIGHEST)
+    d2 = jnp.sum(jnp.square(x), -1)[:, None] + jnp.sum(jnp.square(y), -1)[None, :] - 2.0 * xy
     return jnp.maximum(d2, 0.0)  # rounding can push near-duplicates below 0
 
 

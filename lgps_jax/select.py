@@ -19,6 +19,7 @@ from lgps_jax import gp
 from lgps_jax.candidates import CandidateConfig, generate
 from lgps_jax.data.scene import Scene
 from lgps_jax.geometry import DEFAULT_HEIGHT, closing_axis
+from lgps_jax.label_jitter import LabelJitter, jitter_grasps
 from lgps_jax.patches import PatchConfig, extract_patches, make_image7
 from lgps_jax.vae import VAEConfig, encode
 
@@ -118,10 +119,12 @@ def fit_model(
     is_positive: list[np.ndarray],
     gp_config: gp.GPConfig = gp.GPConfig(),
     seed: int = 0,
+    jitter: LabelJitter = LabelJitter(),
 ) -> LGPSModel:
     """Fits LGPS to labels given per scene: ``grasps[i] (K_i, 5)``, ``is_positive[i] (K_i,)`` bool.
 
-    Labels become training points the way candidates do: rectangle -> grasp -> patch -> code.
+    Labels become training points the way candidates do: rectangle -> grasp -> patch -> code; with
+    ``jitter``, each label's copies (``lgps_jax.label_jitter``) too, with its class and opening.
     With no label at all the model is the prior: ``select`` then picks a random candidate.
     """
     if not (len(scenes) == len(grasps) == len(is_positive)):
@@ -130,16 +133,17 @@ def fit_model(
             "arrays; expected one of each per scene"
         )
     codes, labels, openings = [], [], []
-    for scene, g, y in zip(scenes, grasps, is_positive):
+    for i, (scene, g, y) in enumerate(zip(scenes, grasps, is_positive)):
         g, y = np.asarray(g, np.float32).reshape(-1, 5), np.asarray(y, bool).reshape(-1)
         if len(g) != len(y):
             raise ValueError(f"fit_model: scene {scene.scene_id} has {len(g)} grasps but {len(y)} labels")
         if len(g) == 0:
             continue
         image7 = make_image7(scene.rgb, scene.depth, encoder.patch_config)
-        codes.append(np.asarray(encoder(image7, jnp.asarray(g))))
-        labels.append(y.astype(np.float32))
-        openings.append(g[:, 3])
+        copies = jitter_grasps(g, dataclasses.replace(jitter, seed=jitter.seed + i))  # other draws per scene
+        codes.append(np.asarray(encoder(image7, jnp.asarray(copies.reshape(-1, 5)))))
+        labels.append(np.repeat(y.astype(np.float32), copies.shape[1]))
+        openings.append(copies[..., 3].reshape(-1))
     d = encoder.vae_config.latent_dim
     codes = np.concatenate(codes) if codes else np.zeros((1, d), np.float32)
     mask = np.ones(len(codes), bool) if labels else np.zeros(1, bool)

@@ -15,6 +15,7 @@ import tifffile
 
 from lgps_jax import cli
 from lgps_jax.candidates import CandidateConfig, cornell_background_dir, generate
+from lgps_jax.label_jitter import LabelJitter
 from lgps_jax.labels import read_labels
 from lgps_jax.patches import PatchConfig
 from lgps_jax.vae import VAEConfig, init_vae
@@ -96,9 +97,12 @@ def test_label_appends_and_reports_bad_input(fitted, scene_files, tmp_path, caps
 def test_fit_writes_a_loadable_model(fitted, vae):
     _, model_path = fitted
     model, meta = cli.load_model(model_path)
-    assert meta["n_labels"] == 4 and meta["positives"] == 2 and meta["scenes"] == 1
+    assert meta["positives"] == 2 and meta["negatives"] == 2 and meta["scenes"] == 1
     assert meta["vae"] == str(Path(vae).resolve())
-    assert model.opening.codes.shape == (4, TINY.latent_dim)
+    # Each of the 4 labels trains with its copies: LabelJitter's default, recorded with the model.
+    per_label = LabelJitter(**meta["label_jitter"]).codes_per_label
+    assert per_label == LabelJitter().codes_per_label == 10
+    assert meta["n_codes"] == 4 * per_label and model.opening.codes.shape == (8, TINY.latent_dim)  # --inducing 8
     # The opening regressor was fitted on the two positives (35 px each): it predicts their opening.
     assert float(model.opening.mean) == pytest.approx(35.0)
 

@@ -139,6 +139,30 @@ def test_opening_regressor():
     np.testing.assert_allclose(gp.predict_opening(none, x), CONFIG.default_opening)
 
 
+def test_opening_regressor_is_exact_up_to_m_positives_and_scales_past_them():
+    rng = np.random.default_rng(0)
+    x = jnp.asarray(rng.normal(size=(40, 4)), jnp.float32)
+    openings = jnp.asarray(30.0 + 10.0 * rng.normal(size=40), jnp.float32)
+    positive = jnp.asarray(rng.random(40) < 0.5)
+    config = gp.GPConfig(num_inducing=64)
+    kernel = gp.heuristic_kernel(x, jnp.ones(40, bool), config)
+    reg = gp.fit_opening(x, openings, positive, kernel, config)
+    # Exact GP regression on the positives alone (correlation kernel, noise ratio opening_noise).
+    xp, yp = x[np.asarray(positive)], openings[np.asarray(positive)]
+    corr = kernel.gram(xp).as_matrix() / val(kernel.variance)
+    cross = kernel.cross_covariance(x, xp) / val(kernel.variance)
+    exact = yp.mean() + cross @ jnp.linalg.solve(corr + config.opening_noise * jnp.eye(len(xp)), yp - yp.mean())
+    assert reg.codes.shape == (64, 4) and int((reg.weights != 0).sum()) == len(xp)
+    np.testing.assert_allclose(gp.predict_opening(reg, x), exact, atol=0.2)  # K_zz's jitter, nothing else
+    # 20,000 positives through 128 regressors: finite, and it follows a smooth opening function.
+    big = jnp.asarray(rng.normal(size=(20_000, 32)), jnp.float32)
+    target = 40.0 + 5.0 * big[:, 0]
+    reg = gp.fit_opening(big, target, jnp.ones(20_000, bool),
+                         gp.heuristic_kernel(big[:500], jnp.ones(500, bool), gp.GPConfig()), gp.GPConfig())
+    assert reg.codes.shape == (128, 32) and bool(jnp.all(jnp.isfinite(reg.weights)))
+    assert np.corrcoef(np.asarray(gp.predict_opening(reg, big[:1000])), np.asarray(target[:1000]))[0, 1] > 0.95
+
+
 def test_matern_kernel_fits_too():
     x, y = _toy()
     config = gp.GPConfig(kernel="matern52", num_inducing=32, steps=150)

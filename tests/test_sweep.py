@@ -9,7 +9,7 @@ import pytest
 
 from lgps_jax import gp
 from lgps_jax.data import label_pool, load_cornell
-from lgps_jax.encoding import LabelJitter, jitter_grasps
+from lgps_jax.label_jitter import LabelJitter, jitter_grasps
 from lgps_jax.metrics import rectangle_match
 from lgps_jax.sweep import (ALL, build_problem, lgps_method, load_problem, logreg_method, random_method, run_loop,
                             run_sweep, save_problem, with_label_copies)
@@ -99,7 +99,7 @@ def test_problem_round_trip(problem, tmp_path):
 def test_label_copies_bring_every_code_of_each_drawn_label(problem):
     scenes, p = problem
     pool = label_pool(scenes, np.arange(len(scenes)))
-    grasps = jitter_grasps(pool.grasps, LabelJitter(copies=2, shift=3.0, turn_std=0.1, seed=1))
+    grasps = jitter_grasps(pool.grasps, LabelJitter(copies=2, shift=3.0, turn_std=0.1, half_turn=False, seed=1))
     assert grasps.shape == (len(pool.grasps), 3, 5)
     np.testing.assert_array_equal(grasps[:, 0], pool.grasps)  # copy 0 is the label itself
     moved = grasps[:, 1:] - grasps[:, :1]
