@@ -7,7 +7,7 @@
 Protocol, splits and label draws are those of ``experiments/cornell_sweep.py``: the problem comes from
 ``lgps_jax.sweep.build_problem`` with the same seed and replicates (dummy codes: only the indices are
 used), and the script checks that its draws equal the ones the LGPS sweep's budget list gives. Each
-(budget, replicate) is one run; all runs of a method are one training call (vmapped on accelerators).
+(budget, replicate) is one run; all runs of a method are one training call (looped; ``--vmap on`` vmaps them).
 GG-CNN / GR-ConvNet learn from the run's positives (``lgps_jax.baselines.fit_and_predict``, test crops
 centred on the image); Ours-CNN from its positives and negatives and selects among the scene's cached
 candidates (``lgps_jax.baselines.cnn_ablation.fit_and_select``). The rectangle metric scores all.
@@ -72,7 +72,7 @@ def parse_steps(text: str | None, methods, tiny: bool) -> dict[str, int]:
     return steps
 
 
-def make_configs(methods, steps: dict[str, int], tiny: bool, vmap: bool | None) -> dict:
+def make_configs(methods, steps: dict[str, int], tiny: bool, vmap: bool) -> dict:
     """The configuration of every method (tiny networks and inputs for a CPU smoke run)."""
     out = {}
     for m in methods:
@@ -212,8 +212,8 @@ def main(argv=None):
     ap.add_argument("--budgets", default=None, help="default 0,10,20,40,80,160,320,all (0,10 with --tiny)")
     ap.add_argument("--methods", default=",".join(METHODS))
     ap.add_argument("--seed", type=int, default=0, help="split / draw seed, as cornell_sweep.py's --seed")
-    ap.add_argument("--vmap", choices=("auto", "on", "off"), default="auto",
-                    help="vmap the runs of a method (auto: on accelerators only)")
+    ap.add_argument("--vmap", choices=("on", "off"), default="off",
+                    help="vmap the runs of a method (slower on CPU and GPU alike, see BaselineConfig.vmap_runs)")
     ap.add_argument("--tiny", action="store_true", help="tiny networks, a few steps, 2 budgets, 1 replicate")
     ap.add_argument("--out", default=str(REPO / "experiments" / "results"))
     args = ap.parse_args(argv)
@@ -225,7 +225,7 @@ def main(argv=None):
     budgets = parse_budgets(args.budgets or ("0,10" if args.tiny else "0,10,20,40,80,160,320,all"))
     replicates = args.replicates or (1 if args.tiny else 5)
     steps = parse_steps(args.steps, methods, args.tiny)
-    configs = make_configs(methods, steps, args.tiny, {"auto": None, "on": True, "off": False}[args.vmap])
+    configs = make_configs(methods, steps, args.tiny, args.vmap == "on")
 
     t0 = time.perf_counter()
     scenes = load_scenes(args.root, args.pack)
@@ -250,8 +250,7 @@ def main(argv=None):
         seconds = time.perf_counter() - start
         results[name], summary[name] = result, summarise(problem, result)
         timings[name] = {"seconds": seconds, "steps": steps[name], "runs": len(budgets) * replicates,
-                         "vmap_runs": configs[name].vmap_runs if configs[name].vmap_runs is not None
-                         else jax.default_backend() != "cpu"}
+                         "vmap_runs": configs[name].vmap_runs}
         for key, row in summary[name].items():
             print(f"  {name:10s} budget {key:>4s} ({np.mean(row['n_labels']):6.1f} labels): "
                   f"{row['mean']:5.1f} +- {row['std']:4.1f} %", flush=True)

@@ -70,9 +70,11 @@ class DemoConfig:
       candidates: the candidate generator.
       gp: the preference GP. Its kernel stays at the heuristic start (``hyperparameters="fixed"``):
         with two labels the ELBO-fitted kernel is a fit to two points; over 5 hammer trials
-        (``python -m experiments.hammer``) it chose the preferred part in 12.6 of 21 views on
-        average, the fixed kernel in 16.6 (experiments/results/hammer.json, hammer_shared.json).
-      label_jitter: the two labels' training copies (``fit_model``'s ``jitter``).
+        (``python -m experiments.hammer``, labels alone, CPU VAE) it chose the preferred part in
+        12.6 of 21 views on average, the fixed kernel in 16.6
+        (``experiments/results/cpu_vae/hammer_shared.json``, ``hammer_plain.json``).
+      label_jitter: the two labels' training copies (``fit_model``'s ``jitter``; the default's
+        4 jittered copies and half turns took the same test to 20.8, ``cpu_vae/hammer.json``).
     """
 
     category: str = "hammer"

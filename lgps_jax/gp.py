@@ -54,7 +54,7 @@ class GPConfig:
         variance; ``"ard"`` one lengthscale per dimension; ``"fixed"`` learns none (the kernel
         stays at ``lengthscale`` x the labels' mean distance and ``variance``). With the paper's
         10-80 labels, 32 ARD lengthscales overfit the ELBO
-        (``experiments/results/cornell_sweep_ard.json``); on the biased labels of an online
+        (``experiments/results/cpu_vae/cornell_sweep_ard.json``); on the biased labels of an online
         session even one learned lengthscale collapses (``lgps_jax.online``).
       kernel_engine: how kernel matrices are computed: ``"matmul"`` from scaled squared distances
         (:mod:`lgps_jax.kernels`, ~4x faster ELBO gradients on CPU) or ``"pairwise"``, gpjax's

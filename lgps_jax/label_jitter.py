@@ -15,11 +15,13 @@ class LabelJitter:
     Shift and turn stay far inside the rectangle metric's tolerance (IoU > 0.25, 30 degrees), and a
     half turn is the same rectangle, so each copy is the same grasp to the expert.
 
-    The defaults (4 copies, half turns: 10 training codes per label) are the measured choice. Cornell
-    sweep, 5 replicates, mean over budgets 10..all: 76.9 % against 72.4 % with the labels alone
-    (seed 0; seed 5: 72.8 against 68.6); the hammer test: 20.8 of 21 views preferred against 16.6
-    (seeds 0-4; 20.2 against 16.0 on seeds 100-104). Half turns alone gave Cornell nothing (72.1 %)
-    and the hammer 17.4, copies alone 74.4 % and 14.8 (``README.md``, label copies).
+    The defaults (4 copies, half turns: 10 training codes per label) are the measured choice.
+    Cornell sweep, 5 replicates, mean over budgets 10..all, committed VAE: 82.3 % against 78.2 %
+    with the labels alone (``experiments/results/cornell_sweep.json``, ``cornell_plain_sweep.json``).
+    With the earlier half-resolution CPU VAE (``experiments/results/cpu_vae/``): 77.3 % against
+    73.3 % (seed 5: 72.9 against 68.6), half turns alone 72.0 %, 2 copies alone 75.1 %; on the
+    hammer test 20.8 of 21 views preferred against 16.6 (seeds 100-104: 19.6 against 16.0), half
+    turns alone 17.4, 4 copies alone 14.8.
     ``LabelJitter.off()`` trains on the labels alone.
 
     Attributes:

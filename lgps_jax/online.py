@@ -6,7 +6,7 @@ not, the chosen grasp becomes a negative label and the expert gives a right gras
 label: one of the scene's positive rectangles, drawn at random (Cornell's positives are unranked),
 or with ``OnlineConfig.expert_positive="candidate"`` one of the scene's candidates that the metric
 accepts, as a person picks one in the labelling view (``lgps_jax.labeling``). Rectangles are the
-default, measured a little better and steadier (Cornell, 5 replicates, end of stream: corrections
+default, measured a little better and steadier (Cornell, 5 replicates, CPU VAE, end of stream: corrections
 64.8 +- 5.9 % vs 62.4 +- 13.0 % with candidates; a metric-accepted candidate can be a borderline
 grasp). With ``OnlineConfig.active`` the model also asks about one more candidate per scene, the
 one of largest BALD, and the expert labels it by the same metric. Whenever labels were added the
@@ -66,7 +66,7 @@ class OnlineConfig:
 
     # Kernel hyperparameters fixed at the heuristic start: the labels of a session are a biased
     # sample (its own mistakes as negatives), on which an ELBO-learned lengthscale collapses.
-    # Cornell, 5 replicates: corrections end at 47.2 +- 21.4 % (learned) vs 64.8 +- 5.9 % (fixed).
+    # Cornell, 5 replicates, CPU VAE: corrections end at 47.2 +- 21.4 % (learned) vs 64.8 +- 5.9 % (fixed).
     gp: gp.GPConfig = gp.GPConfig(hyperparameters="fixed")
     refit_steps: int = 100
     active: bool = False

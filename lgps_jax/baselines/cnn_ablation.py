@@ -13,8 +13,8 @@ candidate 0, i.e. random choice), with the mean opening of the run's positives
 Patches are the ones LGPS encodes (``lgps_jax.patches``): training patches are cut inside the jitted
 step from one tall image of the used scenes (``lgps_jax.vae_training.stack_images``) at label poses
 jittered by a small shift, a small rotation and a half turn (a parallel-jaw grasp is symmetric),
-so no patch cache is needed. Runs are vmapped on accelerators and looped on CPU, as the other
-baselines (``config.vmap_runs``; XLA:CPU makes grouped convolutions of a vmap over weights slow).
+so no patch cache is needed. Runs are looped over unless ``config.vmap_runs``, as for the other
+baselines (XLA makes grouped convolutions of a vmap over weights, slower on CPU and GPU alike).
 """
 
 from __future__ import annotations
@@ -54,7 +54,7 @@ class CNNConfig:
       half_turn: also turn training poses by pi half of the time.
       default_opening: opening (pixels) of a run without positive labels (LGPS's default).
       score_batch: patches per validation / scoring call (candidates are padded to a multiple).
-      vmap_runs: vmap runs (True), loop over them (False), or None: vmap on accelerators only.
+      vmap_runs: vmap runs (True) or loop over them (False, the default; see ``BaselineConfig``).
     """
 
     vae: VAEConfig = VAEConfig()
@@ -70,7 +70,7 @@ class CNNConfig:
     half_turn: bool = True
     default_opening: float = GPConfig.default_opening
     score_batch: int = 256
-    vmap_runs: bool | None = None
+    vmap_runs: bool = False
 
     def __post_init__(self):
         if self.vae.patch_size != self.patch.size:

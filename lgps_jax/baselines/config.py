@@ -39,7 +39,8 @@ class BaselineConfig:
         decoding (2, 2, 1 pixels in both papers' ``post_process_output``).
       fallback_width: opening (pixels) of the grasp returned when there is nothing to learn from.
       vmap_runs: train / evaluate the runs of one call vmapped (True) or one after the other
-        (False); None: vmapped on accelerators, looped on CPU (see ``train.runs_in_parallel``).
+        (False, the default: XLA makes a vmap over weights grouped convolutions, measured slower
+        on the 2-core CPU, 2.9-6.6x, and on an H100, 2.3-6.7x; ``baselines_sanity.py --bench``).
     """
 
     arch: Literal["ggcnn", "grconvnet"] = "grconvnet"
@@ -59,7 +60,7 @@ class BaselineConfig:
     angle_sigma: float = 2.0
     width_sigma: float = 1.0
     fallback_width: float = 60.0
-    vmap_runs: bool | None = None
+    vmap_runs: bool = False
 
     def __post_init__(self):
         if self.arch not in _STRIDE:

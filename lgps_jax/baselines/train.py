@@ -3,8 +3,8 @@
 A *run* is one network trained on its own labels (one budget x replicate of the LGPS protocol).
 All runs of a call share one image stack ``(U, H, W, 4)`` = [r, g, b, depth] and differ in their
 :class:`Targets` (padded to common sizes), their initial weights and their random augmentation;
-``jax.vmap`` over the runs turns many small trainings into one accelerator-sized batch (on CPU
-the runs are looped over instead, see :func:`runs_in_parallel`). Each run
+with ``config.vmap_runs`` one ``jax.vmap`` over the runs trains them together; by default they are
+looped over, which measured faster on CPU and GPU (:func:`runs_in_parallel`). Each run
 keeps the weights of its lowest validation loss and stops improving them after
 ``config.patience`` validations without progress (the others go on; a call ends when all
 are done or after ``config.steps``, rounded up to a multiple of ``config.eval_every``), the
@@ -108,11 +108,11 @@ def runs_in_parallel(config) -> bool:
 
     ``config`` is any training config with a ``vmap_runs`` field (``BaselineConfig``, ``CNNConfig``).
 
-    ``config.vmap_runs`` decides; None means vmap on accelerators, loop on CPU, where XLA turns a
-    vmap over weights into grouped convolutions 3-7x slower than a loop of plain ones (measured by
-    ``experiments/baselines_sanity.py --bench``).
+    ``config.vmap_runs`` decides. XLA turns a vmap over weights into grouped convolutions, 2.9-6.6x
+    slower than a loop of plain ones on the 2-core CPU and 2.3-6.7x on an H100 (measured by
+    ``experiments/baselines_sanity.py --bench``), hence the default False.
     """
-    return config.vmap_runs if config.vmap_runs is not None else jax.default_backend() != "cpu"
+    return bool(config.vmap_runs)
 
 
 def _train_step(config: BaselineConfig, graphdef, images, targets: Targets, carry, key):
