@@ -121,11 +121,16 @@ def parked_slots(num_inducing: int, n_dims: int, dtype=jnp.float32) -> jax.Array
     return _FAR * (1.0 + jnp.arange(num_inducing, dtype=dtype))[:, None] * jnp.ones((1, n_dims), dtype)
 
 
+def _priority(n: int, key) -> jax.Array:
+    """Random sort keys ``(n,)``; slot ``i``'s depends on ``i`` alone (``fold_in``), so padding a
+    label set changes nobody's order."""
+    return jax.vmap(lambda i: jax.random.uniform(jax.random.fold_in(key, i)))(jnp.arange(n))
+
+
 def _initial_family(codes, labels_mask, key, config: GPConfig):
     n, d = codes.shape
-    # Valid labels first, in a random order; the first M become the inducing inputs. Each label's
-    # priority depends on its index alone (fold_in), so padding the label set changes nothing.
-    priority = jax.vmap(lambda i: jax.random.uniform(jax.random.fold_in(key, i)))(jnp.arange(n))
+    # Valid labels first, in a random order; the first M become the inducing inputs.
+    priority = _priority(n, key)
     order = jnp.argsort(jnp.where(labels_mask, priority, 2.0))
     slots = order[: config.num_inducing] if n >= config.num_inducing else jnp.concatenate(
         [order, jnp.full((config.num_inducing - n,), -1)])
@@ -195,20 +200,14 @@ def fit(codes, labels, labels_mask, key, config: GPConfig = GPConfig()) -> Prefe
     return PreferenceGP(q=eqx.combine(params, static))
 
 
-def _priority(n: int) -> jax.Array:
-    """A fixed random order of ``n`` slots; slot ``i``'s rank key depends on ``i`` alone, so padding a
-    label set changes nobody's order."""
-    key = jax.random.key(0)
-    return jax.vmap(lambda i: jax.random.uniform(jax.random.fold_in(key, i)))(jnp.arange(n))
-
-
 @partial(jax.jit, static_argnames="config")
 def fit_opening(codes, openings, positive_mask, kernel, config: GPConfig = GPConfig()) -> OpeningGP:
     """GP regression of the openings ``(N,)`` of the masked-in positives on their codes ``(N, D)``.
 
     ``kernel`` gives the correlation structure (the classifier's learned kernel,
-    ``model.q.model.prior.kernel``); the signal variance is the openings' own, the prior mean their
-    mean (``config.default_opening`` without positives), the noise ``config.opening_noise`` of it.
+    ``model.q.model.prior.kernel``, used as a correlation); the prior mean is the positives' mean
+    opening (``config.default_opening`` without positives), the noise ``config.opening_noise`` of
+    the signal variance (which cancels from the predictive mean).
 
     Subset of regressors on ``M = config.num_inducing`` of the positives (a fixed random choice,
     the rest of the ``M`` slots parked far away): the predictive mean uses every positive, in
@@ -223,7 +222,7 @@ def fit_opening(codes, openings, positive_mask, kernel, config: GPConfig = GPCon
     count = m.sum()
     mean = jnp.where(count > 0, jnp.sum(m * openings) / jnp.maximum(count, 1.0), config.default_opening)
 
-    slots = jnp.argsort(jnp.where(positive_mask, _priority(n), 2.0))[: config.num_inducing]
+    slots = jnp.argsort(jnp.where(positive_mask, _priority(n, jax.random.key(0)), 2.0))[: config.num_inducing]
     if n < config.num_inducing:
         slots = jnp.concatenate([slots, jnp.full((config.num_inducing - n,), -1)])
     used = (slots >= 0) & positive_mask[jnp.clip(slots, 0)]
