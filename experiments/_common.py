@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 import platform
 import warnings
@@ -10,8 +9,6 @@ import zlib
 from pathlib import Path
 
 import numpy as np
-
-from lgps_jax.label_jitter import LabelJitter
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_CORNELL = REPO.parent / "shared" / "data" / "cornell"
@@ -120,19 +117,6 @@ def scene_candidates(scenes, cache: str | Path | None = None, root: str | Path |
         Path(cache).parent.mkdir(parents=True, exist_ok=True)
         np.savez_compressed(cache, **{s.scene_id: c for s, c in zip(scenes, out)})
     return out
-
-
-def add_jitter_arguments(parser, default: LabelJitter = LabelJitter()) -> None:
-    """``--label-copies N`` and ``--half-turn / --no-half-turn``: the labels' training copies."""
-    parser.add_argument("--label-copies", type=int, default=default.copies,
-                        help=f"jittered training copies per label (lgps_jax.label_jitter.LabelJitter; default {default.copies})")
-    parser.add_argument("--half-turn", action=argparse.BooleanOptionalAction, default=default.half_turn,
-                        help="also train every label and copy turned by pi (LabelJitter.half_turn)")
-
-
-def label_jitter(args) -> LabelJitter:
-    """The ``LabelJitter`` of :func:`add_jitter_arguments`' options (seeded by ``args.seed``)."""
-    return LabelJitter(copies=args.label_copies, half_turn=args.half_turn, seed=args.seed)
 
 
 def machine_info() -> dict:

@@ -8,9 +8,9 @@ Protocol (Fleytoux et al.): one test scene per object, labels drawn from the oth
 positive and negative rectangles; budgets 0, 10, 20, ... and the whole pool; 5 replicates, each with
 its own split seed and label draw. Each label trains with its copies (``lgps_jax.label_jitter``: 4
 jittered copies and every one also turned by pi, by default; ``--label-copies 0 --no-half-turn``
-for the labels alone); budgets count labels. A ``--problem`` file carries its own copies. Every (budget, replicate) fit of a method runs vmapped in one
-``jax.jit`` call; the same fits are also run as a Python loop of jitted single fits in the same
-process for the speed ratio.
+for the labels alone); budgets count labels. A ``--problem`` file carries its own copies. Every
+(budget, replicate) fit of a method runs vmapped in one ``jax.jit`` call; the same fits are also
+run as a Python loop of jitted single fits in the same process for the speed ratio.
 
 Writes under ``experiments/results/``: ``cornell_sweep.json`` ({method: {budget: {mean, std,
 scores}}} + timings, device, versions), ``cornell_predictions.jsonl`` (one line per method, budget,
@@ -29,10 +29,8 @@ import lgps_jax  # noqa: F401  (XLA flags before jax)
 import jax
 import numpy as np
 
-from experiments._common import (REPO, add_jitter_arguments, finish_percent_plot, label_jitter, load_scenes,
-                                 machine_info, scene_candidates, smallest_pool)
-from lgps_jax import gp
-from lgps_jax.data import label_pool
+from experiments._common import REPO, finish_percent_plot, load_scenes, machine_info, scene_candidates, smallest_pool
+from lgps_jax import gp, label_jitter
 from lgps_jax.encoding import encode_problem
 from lgps_jax.logreg import LogRegConfig
 from lgps_jax.select import DEFAULT_VAE, load_encoder
@@ -52,9 +50,9 @@ def build(args) -> tuple:
         budgets = [ALL if b == "all" else int(b) for b in args.budgets.split(",")]
     else:
         budgets = list(range(0, largest + 1, args.budget_step)) + [ALL]
-    jitter = label_jitter(args)
+    jitter = label_jitter.from_arguments(args)
     problem, t_encode = encode_problem(encoder, scenes, candidates, budgets, args.replicates, args.seed, jitter)
-    n_labels = len(label_pool(scenes, np.arange(len(scenes))).grasps)
+    n_labels = len(problem.label_codes) // jitter.codes_per_label
     print(f"encoded {sum(len(c) for c in candidates)} candidates and {n_labels} labels x {jitter.codes_per_label} "
           f"({jitter}) in {t_encode:.1f} s", flush=True)
     scene_ids = [s.scene_id for s in scenes]
@@ -148,7 +146,7 @@ def main(argv=None):
     ap.add_argument("--steady", action="store_true", help="time a second call of each (compile excluded)")
     ap.add_argument("--out", default=str(REPO / "experiments" / "results"))
     ap.add_argument("--tag", default="cornell")
-    add_jitter_arguments(ap)
+    label_jitter.add_arguments(ap)
     args = ap.parse_args(argv)
 
     info = {}

@@ -33,7 +33,8 @@ import lgps_jax.sim  # noqa: F401  (MUJOCO_GL before mujoco)  # isort: skip
 import numpy as np
 import tqdm
 
-from experiments._common import REPO, add_jitter_arguments, experiment_encoder, label_jitter, machine_info
+from experiments._common import REPO, experiment_encoder, machine_info
+from lgps_jax import label_jitter
 from lgps_jax.demo import (METHODS, DemoConfig, auto_backend, contact_sheet, default_vae, run_trial, summary,
                            table)
 
@@ -78,7 +79,7 @@ def main(argv=None) -> dict:
     ap.add_argument("--hyperparameters", choices=("shared", "ard", "fixed"), default=DemoConfig.gp.hyperparameters,
                     help="kernel hyperparameters the GP fit learns (gp.GPConfig.hyperparameters; "
                          "default: lgps_jax.demo.DemoConfig's)")
-    add_jitter_arguments(ap, DemoConfig.label_jitter)
+    label_jitter.add_arguments(ap, DemoConfig.label_jitter)
     ap.add_argument("--backend", choices=("auto", "c", "mjx"), default="auto")
     ap.add_argument("--out", type=Path, default=REPO / "experiments" / "results")
     ap.add_argument("--tag", default="hammer")
@@ -90,7 +91,7 @@ def main(argv=None) -> dict:
     # The demo's trial builds its own camera-matched encoder from this one (for_camera inside).
     encoder, vae = experiment_encoder(args.vae or default_vae(), args.tiny)
     gp_config = dataclasses.replace(DemoConfig.gp, steps=args.gp_steps, hyperparameters=args.hyperparameters)
-    jitter = label_jitter(args)
+    jitter = label_jitter.from_arguments(args)
     backend = auto_backend() if args.backend == "auto" else args.backend
     trials, counts = [], []
     for t in range(args.trials):

@@ -31,13 +31,12 @@ import lgps_jax.sim  # noqa: F401  (MUJOCO_GL before mujoco)  # isort: skip
 
 import numpy as np
 
-from experiments._common import (REPO, add_jitter_arguments, experiment_encoder, finish_percent_plot, label_jitter,
-                                 load_scenes, machine_info, scene_candidates, scene_parts, sim_camera, smallest_pool)
+from experiments._common import (REPO, experiment_encoder, finish_percent_plot, load_scenes, machine_info,
+                                 scene_candidates, scene_parts, sim_camera, smallest_pool)
 from experiments.cornell_sweep import summarise, timed, write_predictions
-from lgps_jax import gp
+from lgps_jax import gp, label_jitter
 from lgps_jax.candidates import CandidateConfig, segment
 from lgps_jax.demo import DemoConfig, parts_at
-from lgps_jax.data import label_pool
 from lgps_jax.encoding import encode_problem
 from lgps_jax.logreg import LogRegConfig
 from lgps_jax.sweep import ALL, lgps_method, logreg_method, random_method, run_sweep
@@ -95,7 +94,7 @@ def main(argv=None):
     ap.add_argument("--gp-steps", type=int, default=gp.GPConfig.steps)
     ap.add_argument("--out", default=str(REPO / "experiments" / "results"))
     ap.add_argument("--tag", default="sim")
-    add_jitter_arguments(ap)
+    label_jitter.add_arguments(ap)
     args = ap.parse_args(argv)
 
     scenes = load_scenes(args.root)
@@ -109,9 +108,9 @@ def main(argv=None):
     smallest = smallest_pool(scenes, args.replicates, args.seed)
     budgets = (list(range(0, min(smallest, args.max_budget) + 1, args.budget_step)) + [ALL] if args.budgets is None
                else [ALL if b == "all" else min(int(b), smallest) for b in args.budgets])
-    jitter = label_jitter(args)
+    jitter = label_jitter.from_arguments(args)
     problem, t_encode = encode_problem(encoder, scenes, candidates, budgets, args.replicates, args.seed, jitter)
-    n_labels = len(label_pool(scenes, np.arange(len(scenes))).grasps)
+    n_labels = len(problem.label_codes) // jitter.codes_per_label
 
     gp_config = gp.GPConfig(steps=args.gp_steps)
     methods = {"LGPS": lgps_method(gp_config), "Ours-LR": logreg_method(LogRegConfig(), gp_config),

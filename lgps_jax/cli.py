@@ -23,10 +23,10 @@ from pathlib import Path
 
 import numpy as np
 
+from lgps_jax import label_jitter
 from lgps_jax.checkpoint import CheckpointError
 from lgps_jax.candidates import NoObjectError
 from lgps_jax.data import DataError
-from lgps_jax.label_jitter import LabelJitter
 from lgps_jax.labels import LabelStoreError
 
 MODEL_KIND = "lgps_model"
@@ -158,7 +158,7 @@ def cmd_fit(args) -> int:
     scenes = [_read_scene(path, _depth_next_to(path)) for path in grouped]
     encoder = load_encoder(args.vae)
     config = gp.GPConfig(steps=args.steps, num_inducing=args.inducing)
-    jitter = LabelJitter(copies=args.label_copies, half_turn=args.half_turn, seed=args.seed)
+    jitter = label_jitter.from_arguments(args)
     model = fit_model(encoder, scenes, [g for g, _ in grouped.values()], [p for _, p in grouped.values()], config,
                       args.seed, jitter)
     n_pos = sum(label.positive for label in labels)
@@ -328,10 +328,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="model file to write")
     p.add_argument("--steps", type=int, default=gp.GPConfig.steps, help="Adam steps of the GP fit")
     p.add_argument("--inducing", type=int, default=gp.GPConfig.num_inducing, help="inducing points")
-    p.add_argument("--label-copies", type=int, default=LabelJitter.copies,
-                   help=f"jittered training copies per label (lgps_jax.label_jitter; default {LabelJitter.copies})")
-    p.add_argument("--half-turn", action=argparse.BooleanOptionalAction, default=LabelJitter.half_turn,
-                   help="also train every label and copy turned by pi")
+    label_jitter.add_arguments(p)
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(run=cmd_fit)
 

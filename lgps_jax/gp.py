@@ -121,22 +121,24 @@ def parked_slots(num_inducing: int, n_dims: int, dtype=jnp.float32) -> jax.Array
     return _FAR * (1.0 + jnp.arange(num_inducing, dtype=dtype))[:, None] * jnp.ones((1, n_dims), dtype)
 
 
-def _priority(n: int, key) -> jax.Array:
-    """Random sort keys ``(n,)``; slot ``i``'s depends on ``i`` alone (``fold_in``), so padding a
-    label set changes nobody's order."""
-    return jax.vmap(lambda i: jax.random.uniform(jax.random.fold_in(key, i)))(jnp.arange(n))
+def _fill_slots(codes, mask, key, num_slots: int) -> tuple[jax.Array, jax.Array]:
+    """``num_slots`` inputs ``(M, D)`` from the masked-in rows of ``codes (N, D)``, in a random
+    order, the slots left over parked far away (:func:`parked_slots`); and which slots hold a row.
+
+    Each row's sort key depends on its index alone (``fold_in``), so padding ``codes`` changes
+    nobody's order.
+    """
+    n, d = codes.shape
+    priority = jax.vmap(lambda i: jax.random.uniform(jax.random.fold_in(key, i)))(jnp.arange(n))
+    order = jnp.argsort(jnp.where(mask, priority, 2.0))
+    slots = order[:num_slots] if n >= num_slots else jnp.concatenate([order, jnp.full((num_slots - n,), -1)])
+    used = (slots >= 0) & mask[jnp.clip(slots, 0)]
+    return jnp.where(used[:, None], codes[jnp.clip(slots, 0)], parked_slots(num_slots, d, codes.dtype)), used
 
 
 def _initial_family(codes, labels_mask, key, config: GPConfig):
-    n, d = codes.shape
     # Valid labels first, in a random order; the first M become the inducing inputs.
-    priority = _priority(n, key)
-    order = jnp.argsort(jnp.where(labels_mask, priority, 2.0))
-    slots = order[: config.num_inducing] if n >= config.num_inducing else jnp.concatenate(
-        [order, jnp.full((config.num_inducing - n,), -1)])
-    used = (slots >= 0) & labels_mask[jnp.clip(slots, 0)]
-    far = parked_slots(config.num_inducing, d, codes.dtype)
-    z = jnp.where(used[:, None], codes[jnp.clip(slots, 0)], far)
+    z, used = _fill_slots(codes, labels_mask, key, config.num_inducing)
 
     prior = gpx.gps.Prior(mean_function=gpx.mean_functions.Zero(), kernel=heuristic_kernel(codes, labels_mask, config),
                           jitter=config.jitter)
@@ -217,17 +219,11 @@ def fit_opening(codes, openings, positive_mask, kernel, config: GPConfig = GPCon
     """
     codes = jnp.asarray(codes, jnp.float32)
     openings = jnp.asarray(openings, jnp.float32)
-    n, d = codes.shape
     m = positive_mask.astype(jnp.float32)
     count = m.sum()
     mean = jnp.where(count > 0, jnp.sum(m * openings) / jnp.maximum(count, 1.0), config.default_opening)
 
-    slots = jnp.argsort(jnp.where(positive_mask, _priority(n, jax.random.key(0)), 2.0))[: config.num_inducing]
-    if n < config.num_inducing:
-        slots = jnp.concatenate([slots, jnp.full((config.num_inducing - n,), -1)])
-    used = (slots >= 0) & positive_mask[jnp.clip(slots, 0)]
-    far = parked_slots(config.num_inducing, d, codes.dtype)
-    z = jnp.where(used[:, None], codes[jnp.clip(slots, 0)], far)
+    z, used = _fill_slots(codes, positive_mask, jax.random.key(0), config.num_inducing)
 
     # mean(x) = mean + c(x, Z) (nu C_zz + C_zx C_xz)^-1 C_zx r with correlations c = k / variance,
     # noise ratio nu and residuals r; through C_zz = L L^T, A = L^-1 C_zx and B = I + A A^T / nu

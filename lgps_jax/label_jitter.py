@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 
 import numpy as np
@@ -52,6 +53,19 @@ class LabelJitter:
     @property
     def codes_per_label(self) -> int:
         return (1 + self.copies) * (2 if self.half_turn else 1)
+
+
+def add_arguments(parser: argparse.ArgumentParser, default: LabelJitter = LabelJitter()) -> None:
+    """``--label-copies N`` and ``--half-turn / --no-half-turn`` (read back by :func:`from_arguments`)."""
+    parser.add_argument("--label-copies", type=int, default=default.copies,
+                        help=f"jittered training copies per label (lgps_jax.label_jitter; default {default.copies})")
+    parser.add_argument("--half-turn", action=argparse.BooleanOptionalAction, default=default.half_turn,
+                        help="also train every label and copy turned by pi (LabelJitter.half_turn)")
+
+
+def from_arguments(args: argparse.Namespace) -> LabelJitter:
+    """The :class:`LabelJitter` of :func:`add_arguments`' options, seeded by ``args.seed``."""
+    return LabelJitter(copies=args.label_copies, half_turn=args.half_turn, seed=args.seed)
 
 
 def jitter_grasps(grasps, jitter: LabelJitter) -> np.ndarray:
