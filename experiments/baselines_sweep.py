@@ -45,7 +45,11 @@ from lgps_jax.vae import VAEConfig
 METHODS = ("Ours-CNN", "GG-CNN", "GR-ConvNet")
 # Maximal steps per method for the full GPU sweep (early stopping usually ends runs sooner);
 # GR-ConvNet at 224 px is the heaviest, hence fewer steps. --steps overrides.
-STEPS = {"Ours-CNN": 1000, "GG-CNN": 1000, "GR-ConvNet": 500}
+STEPS = {"Ours-CNN": 1000, "GG-CNN": 3000, "GR-ConvNet": 1200}
+# Validation every 100 steps, 10 without progress stop a run: from a few sparse positives both map
+# networks first learn the all-background maps (quality 0, angle 0) and only then the grasps; the
+# default patience (5 x 50 steps) stopped the first GPU sweep's GG-CNN runs in that phase (0 % right).
+MAP_EARLY_STOP = {"eval_every": 100, "patience": 10}
 TINY_STEPS = 6
 
 
@@ -86,10 +90,10 @@ def make_configs(methods, steps: dict[str, int], tiny: bool, vmap: bool) -> dict
             else:
                 out[m] = CNNConfig(**common)
         elif m == "GG-CNN":
-            out[m] = BaselineConfig.ggcnn(**({"input_size": 96} if tiny else {}), **common)
+            out[m] = BaselineConfig.ggcnn(**({"input_size": 96} if tiny else MAP_EARLY_STOP), **common)
         else:
-            out[m] = BaselineConfig.grconvnet(**({"input_size": 96, "channels": 8, "n_residual": 1} if tiny else {}),
-                                              **common)
+            out[m] = BaselineConfig.grconvnet(**({"input_size": 96, "channels": 8, "n_residual": 1} if tiny
+                                                 else MAP_EARLY_STOP), **common)
     return out
 
 

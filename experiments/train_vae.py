@@ -21,7 +21,7 @@ import lgps_jax  # noqa: F401  (XLA flags before jax)
 import jax.numpy as jnp
 import numpy as np
 
-from experiments._common import REPO, load_scenes, machine_info, scene_candidates
+from experiments._common import REPO, load_scenes, machine_info, scene_candidates, sim_camera
 from lgps_jax.patches import PatchConfig, extract_patches, make_image7
 from lgps_jax.vae import VAEConfig, reconstruct
 from lgps_jax.vae_training import TrainConfig, train_vae, save_model
@@ -68,6 +68,10 @@ def main(argv=None):
     ap.add_argument("--beta", type=float, default=VAEConfig.beta)
     ap.add_argument("--fresh", action="store_true", help="ignore an existing training checkpoint")
     ap.add_argument("--tiny", action="store_true", help="small model, 3 scenes, 1 epoch (smoke test)")
+    ap.add_argument("--pixel-size", type=float, default=None,
+                    help="depth pixel size for the normals (metres per pixel at the table); default: a simulated "
+                         "dataset's camera (from its sim.json), else Cornell's")
+    ap.add_argument("--tag", default="vae", help="results are TAG_training.json and TAG_reconstruction.png")
     ap.add_argument("--cpu-size", action="store_true",
                     help="a VAE sized for CPU training: 64x64 patches sampled at scale 2 (the same 128 px window)")
     args = ap.parse_args(argv)
@@ -78,11 +82,15 @@ def main(argv=None):
     if args.cpu_size:
         vae_config = VAEConfig(patch_size=64, widths=(16, 32, 64, 128), hidden=128, beta=args.beta)
         patch_config = PatchConfig(size=64, scale=2.0)
+    camera = sim_camera(scenes) if args.pixel_size is None else None
+    pixel_size = args.pixel_size or (camera.position[2] / camera.focal if camera is not None else None)
+    if pixel_size is not None:  # a pack does not carry the sim JSON, hence --pixel-size
+        patch_config = dataclasses.replace(patch_config, pixel_size=pixel_size)
     if args.tiny:
         scenes = scenes[:3]
         args.checkpoint = str(Path(args.checkpoint).with_name("vae_train_state_tiny.msgpack"))
         vae_config = VAEConfig(patch_size=32, widths=(8, 16), hidden=32, beta=args.beta)
-        patch_config = PatchConfig(size=32, scale=4.0)
+        patch_config = PatchConfig(size=32, scale=4.0, pixel_size=patch_config.pixel_size)
         train_config = TrainConfig(max_epochs=1, batch_size=16, min_train_patches=400)
     t0 = time.perf_counter()
     candidates = scene_candidates(scenes, args.candidates)
@@ -112,7 +120,7 @@ def main(argv=None):
     }
     results = Path(args.results)
     results.mkdir(parents=True, exist_ok=True)
-    name = "vae_training_tiny" if args.tiny else "vae_training"
+    name = f"{args.tag}_training_tiny" if args.tiny else f"{args.tag}_training"
     if not args.tiny:
         save_model(args.model, params, vae_config, patch_config, {"training": {k: run[k] for k in (
             "epochs", "wall_seconds", "best_val_loss", "n_train_patches", "n_val_patches")}, "machine": run["machine"]})

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
-from skimage.morphology import skeletonize
 
 from lgps_jax.candidates.config import CandidateConfig
 
@@ -41,6 +40,9 @@ def edge_points(rgb: np.ndarray, mask: np.ndarray, config: CandidateConfig) -> n
 
 def skeleton_points(mask: np.ndarray) -> np.ndarray:
     """Lee's skeleton of the mask, in walking order: ``(H, W)`` bool -> ``(M, 2)`` (x, y) int."""
+    # Imported here: only candidate generation needs scikit-image, not loading packs or running sweeps.
+    from skimage.morphology import skeletonize
+
     return trace(skeletonize(mask, method="lee"))
 
 

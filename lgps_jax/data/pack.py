@@ -39,6 +39,32 @@ def pack_scenes(scenes: list[Scene], path: str | Path, depth_step: float = 1e-4)
     np.savez(path, meta=np.frombuffer(meta.encode(), np.uint8), **arrays)
 
 
+def merge_packs(paths: list[str | Path], path: str | Path) -> None:
+    """Concatenates packs written by :func:`pack_scenes` into one at ``path``, without re-encoding.
+
+    A transfer limit may force a dataset into parts; this puts it back together on the other side.
+    """
+    arrays, index, step = {}, [], None
+    for part in map(Path, paths):
+        try:
+            with np.load(part) as f:
+                meta = json.loads(f["meta"].tobytes().decode())
+                if step is not None and meta["depth_step"] != step:
+                    raise DataError(f"merge_packs: {part} has depth_step {meta['depth_step']}, the packs before it "
+                                    f"{step}; expected one depth step")
+                step = meta["depth_step"]
+                for i, entry in enumerate(meta["scenes"]):
+                    for key in ("rgb", "depth", "pos", "neg"):
+                        arrays[f"{key}{len(index)}"] = f[f"{key}{i}"]
+                    index.append(entry)
+        except FileNotFoundError:
+            raise DataError(f"scene pack {part} does not exist") from None
+        except (KeyError, ValueError, OSError) as e:
+            raise DataError(f"scene pack {part} is corrupt or not a scene pack: {e}") from e
+    meta = json.dumps({"depth_step": step, "scenes": index})
+    np.savez(path, meta=np.frombuffer(meta.encode(), np.uint8), **arrays)
+
+
 def load_pack(path: str | Path) -> list[Scene]:
     """Reads scenes written by :func:`pack_scenes`."""
     path = Path(path)
