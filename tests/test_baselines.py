@@ -323,3 +323,27 @@ def test_vmapped_runs_train_exactly_like_looped_runs():
         np.testing.assert_allclose(a, b, rtol=1e-3, atol=1e-5)
     # Two runs are two different networks (own initialisation and augmentation).
     assert not np.allclose(vmapped.train_loss[:, 0], vmapped.train_loss[:, 1])
+
+
+@pytest.mark.slow
+def test_ggcnn_learns_where_and_at_which_angle_to_grasp_synthetic_bars():
+    """From 12 scenes of one bar each, GG-CNN finds the grasp on 16 scenes (4 unseen) after 3000 steps.
+
+    After 600 steps (measured) the peaks already sit on the bars but 12 of 16 angles are still the
+    background's 0: the maps learn where before how, which is why the sweep validates with patience.
+    """
+    rng = np.random.default_rng(0)
+    grasps = np.stack([[rng.uniform(70, 122), rng.uniform(50, 94), rng.uniform(-1.5, 1.5), rng.uniform(25, 40), 14.0]
+                       for _ in range(16)]).astype(np.float32)
+    depth = np.zeros((16, 144, 192), np.float32)
+    for d, g in zip(depth, grasps):
+        bar = np.array([g[0], g[1], g[2], 0.8 * g[3], 70.0], np.float32)  # long across the closing axis
+        cv2.fillPoly(d, [np.round(grasp_to_rect(bar) * 16).astype(np.int32)], 0.2, shift=4)
+    rgb = np.full((16, 144, 192, 3), 100, np.uint8)
+    config = BaselineConfig.ggcnn(input_size=96, steps=3000, eval_every=100, patience=100)
+    labels = [Labels(np.arange(12), grasps[:12], np.ones(12, bool))]
+    out = fit_and_predict(config, rgb[:12], depth[:12], labels, rgb, depth, seed=0)[0]
+    distance = np.hypot(*(out[:, :2] - grasps[:, :2]).T)
+    angle = np.abs(wrap_angle(out[:, 2] - grasps[:, 2]))
+    assert np.median(distance) < 8.0
+    assert np.sum(angle < np.deg2rad(30)) >= 10
