@@ -20,11 +20,14 @@ from lgps_jax.data.scene import Scene
 _MAX_DEPTH_CODE = np.iinfo(np.uint16).max
 
 
-def pack_scenes(scenes: list[Scene], path: str | Path, depth_step: float = 1e-4) -> None:
-    """Writes ``scenes`` to one ``.npz`` file at ``path``."""
+def pack_scenes(scenes: list[Scene], path: str | Path, depth_step: float = 1e-4, rgb_quality: int = 101) -> None:
+    """Writes ``scenes`` to one ``.npz`` file at ``path``.
+
+    ``rgb_quality``: WebP quality, 101 = lossless (the default); lower trades exact colours for size.
+    """
     arrays, index = {}, []
     for i, s in enumerate(scenes):
-        ok, rgb = cv2.imencode(".webp", cv2.cvtColor(s.rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_WEBP_QUALITY, 101])
+        ok, rgb = cv2.imencode(".webp", cv2.cvtColor(s.rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_WEBP_QUALITY, rgb_quality])
         codes = np.round(np.asarray(s.depth, np.float64) / depth_step)
         if not ok or codes.min() < 0 or codes.max() > _MAX_DEPTH_CODE:
             raise DataError(
