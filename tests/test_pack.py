@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 
@@ -62,3 +63,19 @@ def test_depth_beyond_16_bits_and_broken_files_are_named(tmp_path):
             call()
     with pytest.raises(DataError, match=r"missing\.npz does not exist"):
         load_pack(tmp_path / "missing.npz")
+
+
+def test_lossy_rgb_is_smaller_and_close(tmp_path):
+    # Smooth texture, as in camera images: lossy WebP is then much smaller and close.
+    scenes = [_scene(i) for i in range(2)]
+    for i, s in enumerate(scenes):
+        noise = np.random.default_rng(i).integers(0, 256, s.rgb.shape).astype(np.float32)
+        s.rgb[:] = np.clip((cv2.GaussianBlur(noise, (0, 0), 3) - 128) * 6 + 128, 0, 255).astype(np.uint8)
+    pack_scenes(scenes, tmp_path / "exact.npz")
+    pack_scenes(scenes, tmp_path / "lossy.npz", rgb_quality=90)
+    rgb_bytes = {name: sum(f[k].nbytes for k in f.files if k.startswith("rgb"))
+                 for name in ("exact", "lossy") for f in [np.load(tmp_path / f"{name}.npz")]}
+    assert rgb_bytes["lossy"] < 0.5 * rgb_bytes["exact"]
+    for got, want in zip(load_pack(tmp_path / "lossy.npz"), scenes, strict=True):
+        assert 0 < np.abs(got.rgb.astype(int) - want.rgb).mean() < 6.0
+        np.testing.assert_array_equal(got.positive_rects, want.positive_rects)
