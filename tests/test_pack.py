@@ -48,7 +48,7 @@ def test_merged_parts_equal_the_whole_pack(tmp_path):
 def test_parts_with_different_depth_steps_do_not_merge(tmp_path):
     pack_scenes([_scene(0)], tmp_path / "a.npz")
     pack_scenes([_scene(1)], tmp_path / "b.npz", depth_step=1e-3)
-    with pytest.raises(DataError, match=r"b\.npz has depth_step 0\.001.*expected one depth step"):
+    with pytest.raises(DataError, match=r"^merge_packs: .*b\.npz has depth_step 0\.001.*expected one depth step"):
         merge_packs([tmp_path / "a.npz", tmp_path / "b.npz"], tmp_path / "all.npz")
 
 

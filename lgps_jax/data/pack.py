@@ -60,6 +60,8 @@ def merge_packs(paths: list[str | Path], path: str | Path) -> None:
                     for key in ("rgb", "depth", "pos", "neg"):
                         arrays[f"{key}{len(index)}"] = f[f"{key}{i}"]
                     index.append(entry)
+        except DataError:
+            raise
         except FileNotFoundError:
             raise DataError(f"scene pack {part} does not exist") from None
         except (KeyError, ValueError, OSError) as e:
