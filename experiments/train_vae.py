@@ -82,8 +82,9 @@ def main(argv=None):
     if args.cpu_size:
         vae_config = VAEConfig(patch_size=64, widths=(16, 32, 64, 128), hidden=128, beta=args.beta)
         patch_config = PatchConfig(size=64, scale=2.0)
-    camera = sim_camera(scenes) if args.pixel_size is None else None
-    pixel_size = args.pixel_size or (camera.position[2] / camera.focal if camera is not None else None)
+    pixel_size = args.pixel_size
+    if pixel_size is None and (camera := sim_camera(scenes)) is not None:
+        pixel_size = camera.table_pixel_size
     if pixel_size is not None:  # a pack does not carry the sim JSON, hence --pixel-size
         patch_config = dataclasses.replace(patch_config, pixel_size=pixel_size)
     if args.tiny:

@@ -141,9 +141,8 @@ def for_camera(encoder: Encoder, camera) -> Encoder:
     Simulated depth is in metres 0.65 m below a 615 px focal length: ~1.06 mm per pixel, not
     Cornell's 2.3 (``PatchConfig.pixel_size``); the normals' slopes follow from it.
     """
-    pixel = camera.position[2] / camera.focal
     return Encoder(params=encoder.params, vae_config=encoder.vae_config,
-                   patch_config=dataclasses.replace(encoder.patch_config, pixel_size=pixel))
+                   patch_config=dataclasses.replace(encoder.patch_config, pixel_size=camera.table_pixel_size))
 
 
 def view_seed(seed: int, k: int) -> int:

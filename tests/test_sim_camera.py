@@ -72,3 +72,8 @@ def test_depth_at_takes_nearest_surface():
     depth[20, 30] = 0.6
     assert depth_at(depth, np.array([[31.0, 21.0, 0, 10, 5]]), window=2)[0] == pytest.approx(0.6)
     assert depth_at(depth, np.array([[40.0, 21.0, 0, 10, 5]]), window=2)[0] == pytest.approx(0.65)
+
+
+def test_table_pixel_size_is_table_depth_over_focal_length():
+    assert Camera().table_pixel_size == pytest.approx(1.0569e-3, rel=1e-3)  # 0.65 m over 615 px
+    assert Camera(position=(0.0, 0.0, 1.3), focal=307.5).table_pixel_size == pytest.approx(1.3 / 307.5)

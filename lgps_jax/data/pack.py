@@ -18,6 +18,7 @@ from lgps_jax.data.errors import DataError
 from lgps_jax.data.scene import Scene
 
 _MAX_DEPTH_CODE = np.iinfo(np.uint16).max
+_KEYS = ("rgb", "depth", "pos", "neg")
 
 
 def pack_scenes(scenes: list[Scene], path: str | Path, depth_step: float = 1e-4, rgb_quality: int = 101) -> None:
@@ -38,8 +39,25 @@ def pack_scenes(scenes: list[Scene], path: str | Path, depth_step: float = 1e-4,
         arrays[f"rgb{i}"], arrays[f"depth{i}"] = rgb, depth
         arrays[f"pos{i}"], arrays[f"neg{i}"] = s.positive_rects, s.negative_rects
         index.append({"scene_id": s.scene_id, "object_id": s.object_id, "path": str(s.path) if s.path else None})
+    _write(path, depth_step, index, arrays)
+
+
+def _write(path: str | Path, depth_step: float, index: list[dict], arrays: dict[str, np.ndarray]) -> None:
     meta = json.dumps({"depth_step": depth_step, "scenes": index})
     np.savez(path, meta=np.frombuffer(meta.encode(), np.uint8), **arrays)
+
+
+def _read(path: Path) -> tuple[float, list[dict], list[dict[str, np.ndarray]]]:
+    """``(depth_step, index, stored)`` of a pack: per scene its encoded arrays ``{rgb, depth, pos, neg}``."""
+    try:
+        with np.load(path) as f:
+            meta = json.loads(f["meta"].tobytes().decode())
+            stored = [{key: f[f"{key}{i}"] for key in _KEYS} for i in range(len(meta["scenes"]))]
+            return meta["depth_step"], meta["scenes"], stored
+    except FileNotFoundError:
+        raise DataError(f"scene pack {path} does not exist") from None
+    except (KeyError, ValueError, OSError) as e:
+        raise DataError(f"scene pack {path} is corrupt or not a scene pack: {e}") from e
 
 
 def merge_packs(paths: list[str | Path], path: str | Path) -> None:
@@ -49,46 +67,33 @@ def merge_packs(paths: list[str | Path], path: str | Path) -> None:
     """
     arrays, index, step = {}, [], None
     for part in map(Path, paths):
-        try:
-            with np.load(part) as f:
-                meta = json.loads(f["meta"].tobytes().decode())
-                if step is not None and meta["depth_step"] != step:
-                    raise DataError(f"merge_packs: {part} has depth_step {meta['depth_step']}, the packs before it "
-                                    f"{step}; expected one depth step")
-                step = meta["depth_step"]
-                for i, entry in enumerate(meta["scenes"]):
-                    for key in ("rgb", "depth", "pos", "neg"):
-                        arrays[f"{key}{len(index)}"] = f[f"{key}{i}"]
-                    index.append(entry)
-        except DataError:
-            raise
-        except FileNotFoundError:
-            raise DataError(f"scene pack {part} does not exist") from None
-        except (KeyError, ValueError, OSError) as e:
-            raise DataError(f"scene pack {part} is corrupt or not a scene pack: {e}") from e
-    meta = json.dumps({"depth_step": step, "scenes": index})
-    np.savez(path, meta=np.frombuffer(meta.encode(), np.uint8), **arrays)
+        part_step, entries, stored = _read(part)
+        if step is not None and part_step != step:
+            raise DataError(f"merge_packs: {part} has depth_step {part_step}, the packs before it {step}; "
+                            "expected one depth step")
+        step = part_step
+        for entry, scene in zip(entries, stored):
+            arrays.update({f"{key}{len(index)}": value for key, value in scene.items()})
+            index.append(entry)
+    _write(path, step, index, arrays)
 
 
 def load_pack(path: str | Path) -> list[Scene]:
     """Reads scenes written by :func:`pack_scenes`."""
     path = Path(path)
+    depth_step, entries, stored = _read(path)
+    scenes = []
     try:
-        with np.load(path) as f:
-            meta = json.loads(f["meta"].tobytes().decode())
-            scenes = []
-            for i, entry in enumerate(meta["scenes"]):
-                bgr = cv2.imdecode(f[f"rgb{i}"], cv2.IMREAD_COLOR)
-                codes = cv2.imdecode(f[f"depth{i}"], cv2.IMREAD_UNCHANGED)
-                scenes.append(Scene(
-                    scene_id=entry["scene_id"], object_id=entry["object_id"],
-                    rgb=cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB),
-                    depth=(codes.astype(np.float64) * meta["depth_step"]).astype(np.float32),
-                    positive_rects=f[f"pos{i}"].astype(np.float32), negative_rects=f[f"neg{i}"].astype(np.float32),
-                    path=Path(entry["path"]) if entry["path"] else None,
-                ))
-    except FileNotFoundError:
-        raise DataError(f"scene pack {path} does not exist") from None
-    except (KeyError, ValueError, OSError, cv2.error, AttributeError) as e:
+        for entry, scene in zip(entries, stored):
+            bgr = cv2.imdecode(scene["rgb"], cv2.IMREAD_COLOR)
+            codes = cv2.imdecode(scene["depth"], cv2.IMREAD_UNCHANGED)
+            scenes.append(Scene(
+                scene_id=entry["scene_id"], object_id=entry["object_id"],
+                rgb=cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB),
+                depth=(codes.astype(np.float64) * depth_step).astype(np.float32),
+                positive_rects=scene["pos"].astype(np.float32), negative_rects=scene["neg"].astype(np.float32),
+                path=Path(entry["path"]) if entry["path"] else None,
+            ))
+    except (KeyError, ValueError, cv2.error, AttributeError) as e:  # imdecode returns None on bad bytes
         raise DataError(f"scene pack {path} is corrupt or not a scene pack: {e}") from e
     return scenes

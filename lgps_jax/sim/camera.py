@@ -50,6 +50,11 @@ class Camera:
         return (self.height - 1) / 2
 
     @property
+    def table_pixel_size(self) -> float:
+        """Metres per pixel on the table plane (depth ``position[2]`` over the focal length)."""
+        return self.position[2] / self.focal
+
+    @property
     def fovy_degrees(self) -> float:
         """MuJoCo's vertical field of view for this focal length."""
         return math.degrees(2 * math.atan(self.height / 2 / self.focal))
