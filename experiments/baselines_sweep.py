@@ -220,7 +220,11 @@ def main(argv=None):
                     help="vmap the runs of a method (slower on CPU and GPU alike, see BaselineConfig.vmap_runs)")
     ap.add_argument("--tiny", action="store_true", help="tiny networks, a few steps, 2 budgets, 1 replicate")
     ap.add_argument("--out", default=str(REPO / "experiments" / "results"))
+    ap.add_argument("--merge", nargs="+", type=Path, default=None, metavar="FOLDER",
+                    help="only merge the results of earlier calls written to these folders into --out")
     args = ap.parse_args(argv)
+    if args.merge:
+        return merge_folders(args.merge, Path(args.out))
 
     methods = [m.strip() for m in args.methods.split(",")]
     unknown = sorted(set(methods) - set(METHODS))
@@ -269,10 +273,19 @@ def main(argv=None):
             "test_scenes": problem.test_scenes.tolist(), "n_labels": int(len(pool.grasps))}
     scene_ids = [s.scene_id for s in scenes]
     kept, kept_lines = earlier_methods(out, meta, methods)
-    with open(out / "baselines_predictions.jsonl", "w") as f:
-        f.writelines(kept_lines)
-        for name, result in results.items():
-            f.writelines(line + "\n" for line in prediction_lines(name, problem, result, scene_ids))
+    lines = kept_lines + [line + "\n" for name, result in results.items()
+                          for line in prediction_lines(name, problem, result, scene_ids)]
+    if kept:
+        print(f"kept earlier results of {sorted(kept)} from {out / 'baselines_sweep.json'}", flush=True)
+        meta["timings"] = {**kept.pop("_timings"), **timings}
+    return write_results(out, {**kept, **summary, "_meta": meta}, lines)
+
+
+def write_results(out: Path, payload: dict, lines: list[str]) -> dict:
+    """Writes ``baselines_sweep.json``, ``baselines_predictions.jsonl`` and the plot (with LGPS from
+    ``out/cornell_sweep.json`` when it is there, its test scenes checked against ours)."""
+    meta = payload["_meta"]
+    (out / "baselines_predictions.jsonl").write_text("".join(lines))
     lgps_file = out / "cornell_sweep.json"
     lgps = json.loads(lgps_file.read_text()) if lgps_file.exists() else {}
     lgps_meta = lgps.pop("_meta", {})
@@ -280,13 +293,39 @@ def main(argv=None):
         # Same seed and replicates must give cornell_sweep.py's own test scenes (its run, its data).
         meta["test_scenes_match_cornell_sweep_json"] = lgps_meta["test_scenes"] == meta["test_scenes"]
         print(f"test scenes match {lgps_file.name}: {meta['test_scenes_match_cornell_sweep_json']}", flush=True)
-    if kept:
-        print(f"kept earlier results of {sorted(kept)} from {out / 'baselines_sweep.json'}", flush=True)
-        meta["timings"] = {**kept.pop("_timings"), **timings}
-    payload = {**kept, **summary, "_meta": meta}
     (out / "baselines_sweep.json").write_text(json.dumps(payload, indent=1))
-    plot({**lgps, **kept, **summary}, problem, out / "baselines_sweep.png")
+    methods = {m: v for m, v in payload.items() if m != "_meta"}
+    plot({**lgps, **methods}, np.shape(meta["test_scenes"]), out / "baselines_sweep.png")
     return payload
+
+
+def merge_folders(folders: list[Path], out: Path) -> dict:
+    """Merges runs written side by side into separate ``--out`` folders into ``out``.
+
+    Each folder holds some methods at some budgets (one GPU process per method and budget group);
+    all must share seed, replicates, test scenes and label pool, and no (method, budget) may come
+    twice. Timings and configs are kept per folder (the processes ran concurrently, so their seconds overlap).
+    """
+    payloads = [json.loads((Path(f) / "baselines_sweep.json").read_text()) for f in folders]
+    metas = [p.pop("_meta") for p in payloads]
+    same = [k for k in _SAME_PROTOCOL if k != "budgets"]
+    merged: dict[str, dict] = {}
+    for folder, payload, meta in zip(folders, payloads, metas):
+        differ = [k for k in same if meta.get(k) != metas[0].get(k)]
+        if differ:
+            raise SystemExit(f"--merge: {folder} differs from {folders[0]} in {differ}")
+        for method, rows in payload.items():
+            twice = sorted(set(rows) & set(merged.get(method, {})))
+            if twice:
+                raise SystemExit(f"--merge: {folder} repeats {method} at budgets {twice}")
+            merged.setdefault(method, {}).update(rows)
+    budgets = sorted({k for rows in merged.values() for k in rows}, key=lambda k: float("inf") if k == "all" else int(k))
+    merged = {m: {k: rows[k] for k in budgets if k in rows} for m, rows in merged.items()}
+    lines = [line for f in folders for line in (Path(f) / "baselines_predictions.jsonl").read_text().splitlines(True)]
+    meta = {**{k: metas[0][k] for k in (*same, "machine", "draws_match_cornell_sweep")}, "budgets": budgets,
+            "merged_from": {str(f): {k: m[k] for k in ("timings", "budgets", "configs")} for f, m in zip(folders, metas)}}
+    out.mkdir(parents=True, exist_ok=True)
+    return write_results(out, {**merged, "_meta": meta}, lines)
 
 
 if __name__ == "__main__":

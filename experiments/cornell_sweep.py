@@ -100,7 +100,8 @@ def write_predictions(path: Path, problem, results: dict, scene_names, extra=Non
                         f.write(json.dumps({**row, **(extra(name, b, r, t) if extra else {})}) + "\n")
 
 
-def plot(summary: dict, problem, path: Path):
+def plot(summary: dict, test_scenes_shape: tuple[int, int], path: Path):
+    """Methods' curves, mean +- std over replicates; ``test_scenes_shape`` ``(R, T)`` titles it."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -117,8 +118,8 @@ def plot(summary: dict, problem, path: Path):
     for name, pts in PAPER.items():
         ax.scatter(*zip(*pts), marker=next(markers), color="k", zorder=5, s=28, label=name)
     finish_percent_plot(fig, ax, path, "number of labels", "test scenes right (rectangle metric, %)",
-                        f"Cornell folder 01: {problem.test_scenes.shape[1]} test scenes (one per object), "
-                        f"{problem.test_scenes.shape[0]} replicates")
+                        f"Cornell folder 01: {test_scenes_shape[1]} test scenes (one per object), "
+                        f"{test_scenes_shape[0]} replicates")
 
 
 def main(argv=None):
@@ -194,7 +195,7 @@ def main(argv=None):
     (out / f"{args.tag}_sweep.json").write_text(json.dumps(payload, indent=1))
     names = [str(scene_ids[i]) for i in range(len(scene_ids))] if scene_ids else None
     write_predictions(out / f"{args.tag}_predictions.jsonl", problem, results, names)
-    plot(summary, problem, out / f"{args.tag}_sweep.png")
+    plot(summary, problem.test_scenes.shape, out / f"{args.tag}_sweep.png")
     return payload
 
 

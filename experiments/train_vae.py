@@ -57,9 +57,13 @@ def reconstruction_figure(params, images, candidates, vae_config, patch_config, 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--root", default=str(REPO.parent / "shared" / "data" / "cornell"))
+    ap.add_argument("--root", default=str(REPO.parent / "shared" / "data" / "cornell"),
+                    help="dataset folder; also where the generator's background images come from (ROOT/backgrounds, "
+                         "if any), with --pack too")
     ap.add_argument("--pack", default=None, help="read scenes from a scene pack instead of --root")
-    ap.add_argument("--candidates", default=None, help="cached candidates (.npz), written if missing")
+    ap.add_argument("--candidates", default=None,
+                    help="cached candidates (.npz), written if missing; for a simulated pack, the sim experiments' "
+                         "cache (experiments/cache/sim_candidates.npz)")
     ap.add_argument("--model", default=str(REPO / "lgps_jax" / "assets" / "vae_cornell.msgpack"))
     ap.add_argument("--results", default=str(REPO / "experiments" / "results"))
     ap.add_argument("--checkpoint", default=str(REPO / "experiments" / "cache" / "vae_train_state.msgpack"))
@@ -94,7 +98,7 @@ def main(argv=None):
         patch_config = PatchConfig(size=32, scale=4.0, pixel_size=patch_config.pixel_size)
         train_config = TrainConfig(max_epochs=1, batch_size=16, min_train_patches=400)
     t0 = time.perf_counter()
-    candidates = scene_candidates(scenes, args.candidates)
+    candidates = scene_candidates(scenes, args.candidates, args.root)
     t_candidates = time.perf_counter() - t0
     table = np.concatenate([np.c_[np.full(len(c), i, np.float32), c] for i, c in enumerate(candidates)])
     images = jnp.stack([make_image7(s.rgb, s.depth, patch_config) for s in scenes])
