@@ -76,8 +76,10 @@ def parse_steps(text: str | None, methods, tiny: bool) -> dict[str, int]:
     return steps
 
 
-def make_configs(methods, steps: dict[str, int], tiny: bool, vmap: bool) -> dict:
-    """The configuration of every method (tiny networks and inputs for a CPU smoke run)."""
+def make_configs(methods, steps: dict[str, int], tiny: bool, vmap: bool, patience: int | None = None) -> dict:
+    """The configuration of every method (tiny networks and inputs for a CPU smoke run); ``patience``
+    overrides the map networks' (validations of 100 steps without progress before a run stops)."""
+    stop = MAP_EARLY_STOP if patience is None else {**MAP_EARLY_STOP, "patience": patience}
     out = {}
     for m in methods:
         common = {"steps": steps[m], "vmap_runs": vmap}
@@ -90,10 +92,10 @@ def make_configs(methods, steps: dict[str, int], tiny: bool, vmap: bool) -> dict
             else:
                 out[m] = CNNConfig(**common)
         elif m == "GG-CNN":
-            out[m] = BaselineConfig.ggcnn(**({"input_size": 96} if tiny else MAP_EARLY_STOP), **common)
+            out[m] = BaselineConfig.ggcnn(**({"input_size": 96} if tiny else stop), **common)
         else:
             out[m] = BaselineConfig.grconvnet(**({"input_size": 96, "channels": 8, "n_residual": 1} if tiny
-                                                 else MAP_EARLY_STOP), **common)
+                                                 else stop), **common)
     return out
 
 
@@ -212,6 +214,9 @@ def main(argv=None):
     ap.add_argument("--pack", default=None, help="scene pack (lgps_jax.data.pack) instead of --root")
     ap.add_argument("--candidates", default=str(REPO / "experiments" / "cache" / "cornell_candidates.npz"))
     ap.add_argument("--steps", default=None, help=f"max steps: N for all, or 'GR-ConvNet=N,...' (default {STEPS})")
+    ap.add_argument("--patience", type=int, default=None,
+                    help=f"GG-CNN / GR-ConvNet: validations without progress before a run stops "
+                         f"(default {MAP_EARLY_STOP['patience']}, every {MAP_EARLY_STOP['eval_every']} steps)")
     ap.add_argument("--replicates", type=int, default=None, help="default 5 (1 with --tiny)")
     ap.add_argument("--budgets", default=None, help="default 0,10,20,40,80,160,320,all (0,10 with --tiny)")
     ap.add_argument("--methods", default=",".join(METHODS))
@@ -233,7 +238,7 @@ def main(argv=None):
     budgets = parse_budgets(args.budgets or ("0,10" if args.tiny else "0,10,20,40,80,160,320,all"))
     replicates = args.replicates or (1 if args.tiny else 5)
     steps = parse_steps(args.steps, methods, args.tiny)
-    configs = make_configs(methods, steps, args.tiny, args.vmap == "on")
+    configs = make_configs(methods, steps, args.tiny, args.vmap == "on", args.patience)
 
     t0 = time.perf_counter()
     scenes = load_scenes(args.root, args.pack)
