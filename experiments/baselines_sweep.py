@@ -17,7 +17,10 @@ Writes under ``--out``: ``baselines_sweep.json`` ({method: {budget: {mean, std, 
 format of ``cornell_predictions.jsonl``; ``score`` is null for GG-CNN / GR-ConvNet) and
 ``baselines_sweep.png`` (with LGPS, Ours-LR and random from ``cornell_sweep.json`` when it is there).
 Methods run in separate calls into the same ``--out`` (same seed, replicates and budgets) are
-merged: a call replaces the methods it runs and keeps the others.
+merged: a call replaces the methods it runs and keeps the others. Calls run side by side into their
+own folders (``experiments/baselines_gpu_lanes.sh``) are joined afterwards, methods and budgets alike:
+
+    python -m experiments.baselines_sweep --merge DIR_A DIR_B ... --out DIR
 """
 
 from __future__ import annotations
@@ -311,6 +314,10 @@ def merge_folders(folders: list[Path], out: Path) -> dict:
     all must share seed, replicates, test scenes and label pool, and no (method, budget) may come
     twice. Timings and configs are kept per folder (the processes ran concurrently, so their seconds overlap).
     """
+    missing = [str(Path(f) / name) for f in folders for name in ("baselines_sweep.json", "baselines_predictions.jsonl")
+               if not (Path(f) / name).exists()]
+    if missing:
+        raise SystemExit(f"--merge: no results at {missing}; expected the files a baselines_sweep.py --out writes")
     payloads = [json.loads((Path(f) / "baselines_sweep.json").read_text()) for f in folders]
     metas = [p.pop("_meta") for p in payloads]
     same = [k for k in _SAME_PROTOCOL if k != "budgets"]

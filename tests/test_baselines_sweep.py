@@ -51,3 +51,6 @@ def test_merge_refuses_repeated_budgets_and_other_protocols(tmp_path):
         merge_folders([tmp_path / "a", tmp_path / "b"], tmp_path / "out")
     with pytest.raises(SystemExit, match=r"differs from .*a in \['seed'\]"):
         merge_folders([tmp_path / "a", tmp_path / "c"], tmp_path / "out")
+    (tmp_path / "d").mkdir()
+    with pytest.raises(SystemExit, match=r"no results at \[.*d/baselines_sweep.json"):
+        merge_folders([tmp_path / "a", tmp_path / "d"], tmp_path / "out")
