@@ -29,5 +29,6 @@ lane GR-ConvNet:320 GR-ConvNet:all &
 lane Ours-CNN:0,10,20,40 Ours-CNN:80,160,320,all &
 wait
 done_dirs=$(for d in "$OUT"/bs_*; do [ -s "$d/baselines_sweep.json" ] && echo "$d"; done)
+if [ -z "$done_dirs" ]; then echo "no job finished before the deadline; see $OUT/bs_*/log.txt" >&2; exit 1; fi
 [ -f experiments/results/cornell_sweep.json ] && mkdir -p "$OUT/merged" && cp experiments/results/cornell_sweep.json "$OUT/merged/"
 python -m experiments.baselines_sweep --merge $done_dirs --out "$OUT/merged"
