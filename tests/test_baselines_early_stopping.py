@@ -53,15 +53,19 @@ def test_runs_stop_after_patience_and_keep_their_best_chunk(parallel):
     table = np.array([[3, 2, 1, 2, 3, 0, 0, 0, 0, 0], [5, 4, 3, 2, 1, 2, 3, 4, 5, 6]]).T
     out, seen = _counting(table, config, parallel, np.array([True, True]))
     assert out.val_history.shape == (7, 2) and out.train_loss.shape == (7, 2)
-    np.testing.assert_array_equal(out.val_history, table[:7])
+    # Once stopped (after chunk 4), run 0 has no further losses.
+    stopped = np.zeros((7, 2), bool)
+    stopped[5:, 0] = True
+    np.testing.assert_array_equal(out.val_history, np.where(stopped, np.nan, table[:7]))
     np.testing.assert_array_equal(out.best_step, [6, 10])
     # The kept state is the best chunk's: 6 and 10 steps taken.
     np.testing.assert_array_equal(np.asarray(out.best), [6.0, 10.0])
-    # Every run keeps stepping until the loop ends: losses are the counts 2e, 2e + 1 of chunk e.
-    np.testing.assert_array_equal(out.train_loss, np.tile(2 * np.arange(7)[:, None] + 0.5, (1, 2)))
-    # Step s gives run r split(fold_in(key, s), R)[r], the runs in order.
+    # Losses are the counts 2e, 2e + 1 of chunk e while a run trains.
+    np.testing.assert_array_equal(out.train_loss, np.where(stopped, np.nan, 2 * np.arange(7)[:, None] + 0.5))
+    # Step s gives run r split(fold_in(key, s), R)[r], the runs in order; looped, a stopped run is
+    # not stepped (vmapped, it is carried along).
     expected = [(r, np.asarray(jax.random.key_data(jax.random.split(jax.random.fold_in(jax.random.key(0), s), 2)[r])))
-                for s in range(14) for r in range(2)]
+                for s in range(14) for r in range(2) if parallel or r == 1 or s < 10]
     assert [r for r, _ in seen] == [r for r, _ in expected]
     for (_, got), (_, want) in zip(seen, expected):
         np.testing.assert_array_equal(got, want)

@@ -39,8 +39,8 @@ class StoppingConfig(Protocol):
 
 class EarlyStopped(NamedTuple):
     """``best``: the kept evaluated state of every run, leading ``(R,)``; ``train_loss (E, R)``: mean
-    training loss over the steps before each of the E validations; ``val_history (E, R)``: the
-    validation losses; ``best_step (R,)``: training step of the kept state."""
+    training loss over the steps before each of the E validations and ``val_history (E, R)``: the
+    validation losses (both NaN once a run has stopped); ``best_step (R,)``: training step of the kept state."""
 
     best: Any
     train_loss: np.ndarray
@@ -102,13 +102,20 @@ def train_early_stopped(
             if parallel:
                 carries[0], loss = step_all(carries[0], keys)
             else:
-                out = [step_one(r, carries[r], keys[r]) for r in range(n_runs)]
-                carries, loss = [c for c, _ in out], jnp.stack([l for _, l in out])
+                # A stopped run is not stepped: its kept state cannot change, and in a sweep most runs
+                # of a call stop long before the last one.
+                loss = []
+                for r in range(n_runs):
+                    if not done[r]:
+                        carries[r], run_loss = step_one(r, carries[r], keys[r])
+                    loss.append(jnp.nan if done[r] else run_loss)
+                loss = jnp.stack(loss)
             losses.append(loss)
-        train_loss.append(np.asarray(jnp.stack(losses)).mean(axis=0))
+        # NaN for stopped runs on both paths (the vmapped one steps them along, but nothing is kept).
+        train_loss.append(np.where(done, np.nan, np.asarray(jnp.stack(losses)).mean(axis=0)))
         state = current()
         val = validate(state)
-        history.append(val)
+        history.append(np.where(done, np.nan, val))
         # A run without validation data always takes its latest state; a done run keeps its best.
         take = np.where(has_val, val < best_loss, True) & ~done
         best = keep_best(jnp.asarray(take), best, state)

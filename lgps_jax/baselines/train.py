@@ -53,7 +53,7 @@ class TrainedBaselines:
 
     ``train_loss (E, R)``: mean training loss over the steps before each of the E validations;
     ``val_history (E, R)``: validation loss at each validation (NaN for runs without a validation
-    fold); ``best_step (R,)``: training step of the kept weights.
+    fold; both NaN once the run has stopped); ``best_step (R,)``: training step of the kept weights.
     """
 
     config: BaselineConfig
