@@ -12,9 +12,10 @@ GG-CNN / GR-ConvNet learn from the run's positives (``lgps_jax.baselines.fit_and
 centred on the image); Ours-CNN from its positives and negatives and selects among the scene's cached
 candidates (``lgps_jax.baselines.cnn_ablation.fit_and_select``). The rectangle metric scores all.
 
-Writes under ``--out``: ``baselines_sweep.json`` ({method: {budget: {mean, std, scores, n_labels}}} +
-``_meta``), ``baselines_predictions.jsonl`` (one line per method, budget, replicate and test scene, the
-format of ``cornell_predictions.jsonl``; ``score`` is null for GG-CNN / GR-ConvNet) and
+Writes under ``--out``: ``baselines_sweep.json`` ({method: {budget: {mean, std, scores, n_labels,
+best_step}}} + ``_meta``; ``best_step``: per replicate, the training step of the kept weights),
+``baselines_predictions.jsonl`` (one line per method, budget, replicate and test scene, the format of
+``cornell_predictions.jsonl``; ``score`` is null for GG-CNN / GR-ConvNet) and
 ``baselines_sweep.png`` (with LGPS, Ours-LR and random from ``cornell_sweep.json`` when it is there).
 Methods run in separate calls into the same ``--out`` (same seed, replicates and budgets) are
 merged: a call replaces the methods it runs and keeps the others. Calls run side by side into their
@@ -148,16 +149,17 @@ def run_labels(problem, pool) -> list[Labels]:
 _match = jax.jit(jax.vmap(rectangle_match))
 
 
-def run_method(name: str, config, scenes, candidates, problem, pool, seed: int) -> SweepResult:
-    """Trains every run of ``problem`` and scores its choices: :class:`SweepResult` ``(B, R, T, ...)``."""
+def run_method(name: str, config, scenes, candidates, problem, pool, seed: int) -> tuple[SweepResult, np.ndarray]:
+    """Trains every run of ``problem`` and scores its choices: :class:`SweepResult` ``(B, R, T, ...)`` and
+    the training step of each run's kept weights ``(B, R)`` (-1: nothing trained)."""
     rgb, depth = np.stack([s.rgb for s in scenes]), np.stack([s.depth for s in scenes])
     tests = np.unique(problem.test_scenes)
     labels = run_labels(problem, pool)
     if name == "Ours-CNN":
-        grasps, scores = fit_and_select(config, rgb, depth, labels, rgb[tests], depth[tests],
-                                        [candidates[s] for s in tests], seed)
+        grasps, scores, best_step = fit_and_select(config, rgb, depth, labels, rgb[tests], depth[tests],
+                                                   [candidates[s] for s in tests], seed)
     else:
-        grasps = fit_and_predict(config, rgb, depth, labels, rgb[tests], depth[tests], seed)
+        grasps, best_step = fit_and_predict(config, rgb, depth, labels, rgb[tests], depth[tests], seed)
         scores = np.full(grasps.shape[:2], np.nan, np.float32)
     n_budgets, n_reps, n_test = problem.label_index.shape[0], problem.label_index.shape[1], problem.test_scenes.shape[1]
     column = np.searchsorted(tests, problem.test_scenes)  # (R, T) into the union of test scenes
@@ -165,7 +167,8 @@ def run_method(name: str, config, scenes, candidates, problem, pool, seed: int) 
     chosen = grasps[runs[:, :, None], column[None]]  # (B, R, T, 5)
     flat_scenes = np.broadcast_to(problem.test_scenes, (n_budgets, n_reps, n_test)).reshape(-1)
     correct = np.asarray(_match(chosen.reshape(-1, 5), problem.positives[flat_scenes], problem.positives_mask[flat_scenes]))
-    return SweepResult(correct.reshape(n_budgets, n_reps, n_test), chosen, scores[runs[:, :, None], column[None]])
+    result = SweepResult(correct.reshape(n_budgets, n_reps, n_test), chosen, scores[runs[:, :, None], column[None]])
+    return result, best_step.reshape(n_budgets, n_reps)
 
 
 def prediction_lines(name: str, problem, result: SweepResult, scene_ids):
@@ -262,14 +265,17 @@ def main(argv=None):
     for name in methods:
         print(f"{name}: {len(budgets) * replicates} runs, up to {steps[name]} steps ...", flush=True)
         start = time.perf_counter()
-        result = run_method(name, configs[name], scenes, candidates, problem, pool, args.seed)
+        result, best_step = run_method(name, configs[name], scenes, candidates, problem, pool, args.seed)
         seconds = time.perf_counter() - start
         results[name], summary[name] = result, summarise(problem, result)
+        for b, row in enumerate(summary[name].values()):
+            # A kept step at the cap says the run was still improving when it was stopped.
+            row["best_step"] = best_step[b].tolist()
         timings[name] = {"seconds": seconds, "steps": steps[name], "runs": len(budgets) * replicates,
                          "vmap_runs": configs[name].vmap_runs}
         for key, row in summary[name].items():
             print(f"  {name:10s} budget {key:>4s} ({np.mean(row['n_labels']):6.1f} labels): "
-                  f"{row['mean']:5.1f} +- {row['std']:4.1f} %", flush=True)
+                  f"{row['mean']:5.1f} +- {row['std']:4.1f} %, kept steps {row['best_step']}", flush=True)
         print(f"  {name}: {seconds:.1f} s", flush=True)
 
     out = Path(args.out)

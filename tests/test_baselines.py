@@ -268,8 +268,11 @@ def test_fit_and_predict_falls_back_without_positives_and_learns_with_them():
         Labels(np.zeros(0, int), np.zeros((0, 5), np.float32), np.zeros(0, bool)),  # budget 0
     ]
     config = BaselineConfig.ggcnn(input_size=48, steps=20, eval_every=10, batch=4, lr=3e-3)
-    out = fit_and_predict(config, rgb, depth, labels, rgb[:1], depth[:1], seed=0)
+    fitted = fit_and_predict(config, rgb, depth, labels, rgb[:1], depth[:1], seed=0)
+    out = fitted.grasp
     assert out.shape == (3, 1, 5)
+    # The trained run keeps a validated step (20 steps, validated every 10); the others trained nothing.
+    assert fitted.best_step[0] in (10, 20) and fitted.best_step[1:].tolist() == [-1, -1]
     np.testing.assert_array_equal(out[1:], np.stack([fallback_grasps(config, (96, 128), 1)] * 2))
     np.testing.assert_allclose(fallback_grasps(config, (96, 128), 1)[0], [64.0, 48.0, 0.0, 60.0, DEFAULT_HEIGHT])
     assert np.isfinite(out[0]).all() and out[0, 0, 4] == DEFAULT_HEIGHT
@@ -342,7 +345,7 @@ def test_ggcnn_learns_where_and_at_which_angle_to_grasp_synthetic_bars():
     rgb = np.full((16, 144, 192, 3), 100, np.uint8)
     config = BaselineConfig.ggcnn(input_size=96, steps=3000, eval_every=100, patience=100)
     labels = [Labels(np.arange(12), grasps[:12], np.ones(12, bool))]
-    out = fit_and_predict(config, rgb[:12], depth[:12], labels, rgb, depth, seed=0)[0]
+    out = fit_and_predict(config, rgb[:12], depth[:12], labels, rgb, depth, seed=0).grasp[0]
     distance = np.hypot(*(out[:, :2] - grasps[:, :2]).T)
     angle = np.abs(wrap_angle(out[:, 2] - grasps[:, 2]))
     assert np.median(distance) < 8.0

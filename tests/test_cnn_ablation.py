@@ -88,7 +88,8 @@ def test_selection_picks_the_candidate_that_looks_like_the_positives():
     square = int(np.flatnonzero((candidates[:, :2] == test_pos[0, :2]).all(1))[0])
     labels = [Labels(scene, grasp, positive), Labels(scene[:0], grasp[:0], positive[:0])]
     out = fit_and_select(TINY, rgb, depth, labels, test_rgb[None], test_depth[None], [candidates], seed=0)
-    assert out.grasp.shape == (2, 1, 5) and out.score.shape == (2, 1)
+    assert out.grasp.shape == (2, 1, 5) and out.score.shape == (2, 1) and out.best_step[1] == -1
+    assert out.best_step[0] > 0 and out.best_step[0] % TINY.eval_every == 0
     np.testing.assert_allclose(out.grasp[0, 0], [*candidates[square], 30.0, DEFAULT_HEIGHT])
     # No labels: every candidate scores 0 and the opening is LGPS's default.
     assert out.score[1, 0] == 0.0 and out.grasp[1, 0, 3] == TINY.default_opening
@@ -128,6 +129,8 @@ def test_tiny_sweep_writes_all_methods_for_every_budget(cornell_root, tmp_path):
         assert set(payload[method]) == {"0", "10"}
         for budget, row in payload[method].items():
             assert row["n_labels"] == [int(budget)] and 0 <= row["mean"] <= 100 and len(row["scores"]) == 1
+            # Budget 0 trains nothing; with labels the kept weights are from a validated step.
+            assert row["best_step"] == [-1] if budget == "0" else row["best_step"][0] > 0
     lines = [json.loads(line) for line in (tmp_path / "baselines_predictions.jsonl").read_text().splitlines()]
     assert len(lines) == len(METHODS) * 2 * n_test
     for method in METHODS:

@@ -8,12 +8,13 @@ rotation, zoom, input normalisation), ``ggcnn`` / ``grconvnet`` (the networks), 
 """
 
 from lgps_jax.baselines.config import WIDTH_SCALE, BaselineConfig
-from lgps_jax.baselines.fit import Labels, fallback_grasps, fit_and_predict, predict, stack_rgbd
+from lgps_jax.baselines.fit import Fitted, Labels, fallback_grasps, fit_and_predict, predict, stack_rgbd
 from lgps_jax.baselines.train import Targets, TrainedBaselines, make_model
 
 __all__ = [
     "WIDTH_SCALE",
     "BaselineConfig",
+    "Fitted",
     "Labels",
     "Targets",
     "TrainedBaselines",

@@ -120,10 +120,12 @@ class TrainedClassifiers:
 
 
 class Selections(NamedTuple):
-    """``grasp (R, T, 5)`` chosen per run and test scene, ``score (R, T)`` its logit (0 without labels)."""
+    """``grasp (R, T, 5)`` chosen per run and test scene, ``score (R, T)`` its logit (0 without labels),
+    ``best_step (R,)`` the training step of each run's kept weights (-1 without labels)."""
 
     grasp: np.ndarray
     score: np.ndarray
+    best_step: np.ndarray
 
 
 def _cut(config: CNNConfig, tall, scene_rows: int, scene, pose):
@@ -291,7 +293,8 @@ def fit_and_select(
       seed: fixes folds, initial weights, augmentation and tie breaking.
 
     Returns:
-      :class:`Selections`: ``grasp (len(labels), T, 5)`` [x, y, theta, opening, DEFAULT_HEIGHT], ``score``.
+      :class:`Selections`: ``grasp (len(labels), T, 5)`` [x, y, theta, opening, DEFAULT_HEIGHT], ``score``,
+      ``best_step``.
     """
     train_images = stack_rgbd(train_rgb, train_depth, "fit_and_select: training scenes")
     stack_rgbd(test_rgb, test_depth, "fit_and_select: test scenes")
@@ -339,4 +342,7 @@ def fit_and_select(
         grasps[:, t, :3] = candidates[chosen]
         grasps[:, t, 3], grasps[:, t, 4] = openings, DEFAULT_HEIGHT
         scores[:, t] = logits[np.arange(n_runs), chosen]
-    return Selections(grasps, scores)
+    best_step = np.full(n_runs, -1)
+    if trained is not None:
+        best_step[learning] = trained.best_step
+    return Selections(grasps, scores, best_step)

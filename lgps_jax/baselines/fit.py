@@ -28,6 +28,14 @@ from lgps_jax.baselines.train import Targets, TrainedBaselines, apply, runs_in_p
 from lgps_jax.geometry import DEFAULT_HEIGHT
 
 
+class Fitted(NamedTuple):
+    """``grasp (R, T, 5)`` per run and test scene; ``best_step (R,)`` the training step of each run's
+    kept weights (-1 for a run that trained nothing: the fallback guess)."""
+
+    grasp: np.ndarray
+    best_step: np.ndarray
+
+
 class Labels(NamedTuple):
     """The labels one run may learn from: ``scene (L,)`` int index into the training scenes,
     ``grasp (L, 5)`` in that scene's image coordinates, ``positive (L,)`` bool."""
@@ -167,7 +175,7 @@ def fit_and_predict(
     test_depth,
     seed: int,
     test_centres=None,
-):
+) -> Fitted:
     """Trains one network per label set (all in one vmapped call) and predicts a grasp per test scene.
 
     Args:
@@ -178,7 +186,8 @@ def fit_and_predict(
       test_centres: optional ``(T, 2)`` (x, y) crop centres for the test scenes (default: image centre).
 
     Returns:
-      ``(len(labels), T, 5)`` float32 grasps [x, y, theta, width, DEFAULT_HEIGHT] in test-image pixels.
+      :class:`Fitted`: ``grasp (len(labels), T, 5)`` float32 [x, y, theta, width, DEFAULT_HEIGHT] in
+      test-image pixels, ``best_step (len(labels),)``.
     """
     train_images = stack_rgbd(train_rgb, train_depth, "fit_and_predict: training scenes")
     test_images = stack_rgbd(test_rgb, test_depth, "fit_and_predict: test scenes")
@@ -186,9 +195,10 @@ def fit_and_predict(
     out = np.stack([fallback_grasps(config, test_images.shape[1:3], len(test_images))] * len(labels)) if labels else np.zeros(
         (0, len(test_images), 5), np.float32
     )
+    best_step = np.full(len(labels), -1)
     learning = [r for r, (tr, _) in enumerate(splits) if len(tr[0])]
     if not learning:
-        return out
+        return Fitted(out, best_step)
     train_groups = [splits[r][0] for r in learning]
     val_groups = [splits[r][1] for r in learning]
     used = sorted({int(x) for scenes, _ in train_groups + val_groups for x in scenes})
@@ -203,4 +213,5 @@ def fit_and_predict(
         jax.random.key(seed),
     )
     out[learning] = predict(trained, test_images, test_centres)
-    return out
+    best_step[learning] = trained.best_step
+    return Fitted(out, best_step)
