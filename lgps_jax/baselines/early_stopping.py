@@ -102,8 +102,8 @@ def train_early_stopped(
             if parallel:
                 carries[0], loss = step_all(carries[0], keys)
             else:
-                # A stopped run is not stepped: its kept state cannot change, and in a sweep most runs
-                # of a call stop long before the last one.
+                # A stopped run is not stepped: its kept state cannot change any more, and the runs of
+                # one call stop at different times.
                 loss = []
                 for r in range(n_runs):
                     if not done[r]:
