@@ -14,7 +14,8 @@
 # line on copied folders after a partial run).
 set -u
 : "${PACK:?scene pack (lgps_jax.data.pack)}" "${CANDS:?candidate cache (.npz)}" "${OUT:?results folder}"
-JOBS=${JOBS:-"GG-CNN:all GG-CNN:320 GG-CNN:160 GG-CNN:80 GG-CNN:40 GG-CNN:20 GG-CNN:0,10 GR-ConvNet:all GR-ConvNet:320 GR-ConvNet:160 GR-ConvNet:80 GR-ConvNet:40 GR-ConvNet:20 GR-ConvNet:0,10 Ours-CNN:0,10,20,40,80,160,320,all"}
+# Default: the longest jobs first (a GR-ConvNet step is ~3x a GG-CNN step; gpu/bench_lanes_*_gpu.json).
+JOBS=${JOBS:-"GR-ConvNet:all GR-ConvNet:320 GR-ConvNet:160 GR-ConvNet:80 GR-ConvNet:40 GR-ConvNet:20 GR-ConvNet:0,10 GG-CNN:all GG-CNN:320 GG-CNN:160 GG-CNN:80 GG-CNN:40 GG-CNN:20 GG-CNN:0,10 Ours-CNN:0,10,20,40,80,160,320,all"}
 export XLA_PYTHON_CLIENT_PREALLOCATE=false JAX_COMPILATION_CACHE_DIR=${JAX_COMPILATION_CACHE_DIR:-/tmp/jaxcache}
 start=$(date +%s); deadline=$(( start + ${DEADLINE_S:-540} ))
 mkdir -p "$OUT/.claimed"
