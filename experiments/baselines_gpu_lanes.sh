@@ -8,9 +8,9 @@
 # A job is method:budgets (one baselines_sweep.py call, 5 replicates, into its own folder $OUT/bs_*).
 # LANES processes take the jobs in the order given (put the longest first), so a deadline loses at
 # most the LANES jobs then running; a finished job's folder is kept. JOB_S (seconds a job of a method
-# takes, measured) skips a job that cannot end before the deadline instead of starting it in vain. Whether lanes beat one process
-# depends on how idle one process leaves the device: `experiments/bench_lanes.py` measures it. The
-# finished folders are merged into $OUT/merged at the end (`baselines_sweep.py --merge`; rerun that
+# takes, measured) skips a job that cannot end before the deadline instead of starting it in vain.
+# Whether lanes beat one process depends on how idle one process leaves the device:
+# `experiments/bench_lanes.py` measures it. The finished folders are merged into $OUT/merged at the end (`baselines_sweep.py --merge`; rerun that
 # line on copied folders after a partial run).
 set -u
 : "${PACK:?scene pack (lgps_jax.data.pack)}" "${CANDS:?candidate cache (.npz)}" "${OUT:?results folder}"

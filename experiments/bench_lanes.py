@@ -30,7 +30,6 @@ REPO = Path(__file__).resolve().parents[1]
 
 def worker(arch: str, steps: int, tiny: bool, barrier: Path, lanes: int) -> dict:
     """Trains one run for ``steps`` steps after a warm-up; ``{"steps_per_s", "compile_s"}``."""
-    sys.path.insert(0, str(REPO))
     import lgps_jax  # noqa: F401  (XLA flags before jax)
     import jax
     import jax.numpy as jnp
@@ -44,14 +43,15 @@ def worker(arch: str, steps: int, tiny: bool, barrier: Path, lanes: int) -> dict
     make = BaselineConfig.ggcnn if arch == "ggcnn" else BaselineConfig.grconvnet
     rng = np.random.default_rng(0)
     shape = (120, 160) if tiny else (480, 640)
-    images = np.concatenate([rng.uniform(0, 255, (6, *shape, 3)), rng.uniform(0.5, 0.7, (6, *shape, 1))], -1)
+    images = np.concatenate([rng.uniform(0, 255, (6, *shape, 3)), rng.uniform(0.5, 0.7, (6, *shape, 1))],
+                            -1).astype(np.float32)
     grasps = np.tile(np.array([shape[1] / 2, shape[0] / 2, 0.3, 40.0, 20.0], np.float32), (1, 6, 1, 1))
     targets = Targets(jnp.arange(6, dtype=jnp.int32)[None], jnp.asarray(grasps), jnp.ones((1, 6, 1), bool))
 
     def run(n):
         config = make(steps=n, eval_every=min(n, 100), patience=10**6, **size, **small)
         start = time.perf_counter()
-        trained = train(config, images.astype(np.float32), targets, targets, jax.random.key(0))
+        trained = train(config, images, targets, targets, jax.random.key(0))
         jax.block_until_ready(trained.params)
         return time.perf_counter() - start
 
@@ -86,11 +86,11 @@ def main(argv=None):
     ap.add_argument("--worker", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--barrier", type=Path, default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    sys.path.insert(0, str(REPO))  # run as a script: the repository's packages
     if args.worker:
         print(json.dumps(worker(args.worker, args.steps, args.tiny, args.barrier, int(args.lanes))), flush=True)
         return None
 
-    sys.path.insert(0, str(REPO))
     from experiments._common import machine_info
 
     lanes = [int(n) for n in args.lanes.split(",")]
