@@ -139,6 +139,7 @@ def main(argv=None):
     ap.add_argument("--inducing", type=int, default=gp.GPConfig.num_inducing)
     ap.add_argument("--hyperparameters", choices=("shared", "ard", "fixed"), default=gp.GPConfig.hyperparameters,
                     help="which kernel hyperparameters the ELBO fit learns")
+    ap.add_argument("--kernel", choices=("rbf", "matern52"), default=gp.GPConfig.kernel)
     ap.add_argument("--lengthscale", type=float, default=gp.GPConfig.lengthscale,
                     help="initial lengthscale, x the labels' mean pairwise distance")
     ap.add_argument("--loop", choices=("lgps", "all", "none"), default="lgps",
@@ -163,7 +164,7 @@ def main(argv=None):
                 arrays = dict(f)
             np.savez_compressed(args.save_problem, scene_ids=np.array(scene_ids), **arrays)
     gp_config = gp.GPConfig(steps=args.gp_steps, num_inducing=args.inducing, hyperparameters=args.hyperparameters,
-                            lengthscale=args.lengthscale)
+                            kernel=args.kernel, lengthscale=args.lengthscale)
     methods = {"LGPS": lgps_method(gp_config), "Ours-LR": logreg_method(LogRegConfig(), gp_config),
                "random": random_method(gp_config)}
     methods = {k: v for k, v in methods.items() if k in args.methods.split(",")}
