@@ -318,7 +318,8 @@ def merge_folders(folders: list[Path], out: Path) -> dict:
 
     Each folder holds some methods at some budgets (one GPU process per method and budget group);
     all must share seed, replicates, test scenes and label pool, and no (method, budget) may come
-    twice. Timings and configs are kept per folder (the processes ran concurrently, so their seconds overlap).
+    twice. Timings, configs and machines are kept per folder (processes may have run concurrently, so
+    their seconds overlap, or on different machines).
     """
     missing = [str(Path(f) / name) for f in folders for name in ("baselines_sweep.json", "baselines_predictions.jsonl")
                if not (Path(f) / name).exists()]
@@ -340,8 +341,10 @@ def merge_folders(folders: list[Path], out: Path) -> dict:
     budgets = sorted({k for rows in merged.values() for k in rows}, key=lambda k: float("inf") if k == "all" else int(k))
     merged = {m: {k: rows[k] for k in budgets if k in rows} for m, rows in merged.items()}
     lines = [line for f in folders for line in (Path(f) / "baselines_predictions.jsonl").read_text().splitlines(True)]
-    meta = {**{k: metas[0][k] for k in (*same, "machine", "draws_match_cornell_sweep")}, "budgets": budgets,
-            "merged_from": {str(f): {k: m[k] for k in ("timings", "budgets", "configs")} for f, m in zip(folders, metas)}}
+    # Folders may come from different machines (a CPU and a GPU): each keeps its own.
+    meta = {**{k: metas[0][k] for k in (*same, "draws_match_cornell_sweep")}, "budgets": budgets,
+            "merged_from": {str(f): {k: m[k] for k in ("timings", "budgets", "configs", "machine")}
+                            for f, m in zip(folders, metas)}}
     out.mkdir(parents=True, exist_ok=True)
     return write_results(out, {**merged, "_meta": meta}, lines)
 

@@ -9,14 +9,14 @@ from experiments.baselines_sweep import merge_folders
 TEST_SCENES = [[0, 4, 9], [1, 5, 8]]  # (R, T)
 
 
-def write_run(folder, rows: dict, seed: int = 0, seconds: float = 1.0):
+def write_run(folder, rows: dict, seed: int = 0, seconds: float = 1.0, device: str = "cuda:0"):
     """A ``baselines_sweep.py --out folder`` result: ``rows`` ``{method: {budget: mean}}``."""
     folder.mkdir()
     budgets = sorted({b for per in rows.values() for b in per})
     payload = {m: {b: {"mean": v, "std": 0.0, "scores": [v, v], "n_labels": [0 if b == "0" else 7] * 2}
                    for b, v in per.items()} for m, per in rows.items()}
     payload["_meta"] = {"seed": seed, "replicates": 2, "budgets": budgets, "tiny": False,
-                        "test_scenes": TEST_SCENES, "n_labels": 40, "machine": {"devices": ["cuda:0"]},
+                        "test_scenes": TEST_SCENES, "n_labels": 40, "machine": {"devices": [device]},
                         "draws_match_cornell_sweep": True, "configs": {m: {} for m in rows},
                         "timings": {m: {"seconds": seconds} for m in rows}}
     (folder / "baselines_sweep.json").write_text(json.dumps(payload))
@@ -29,7 +29,7 @@ def write_run(folder, rows: dict, seed: int = 0, seconds: float = 1.0):
 def test_merge_joins_methods_and_budget_groups_in_budget_order(tmp_path):
     a = write_run(tmp_path / "a", {"GG-CNN": {"320": 40.0, "0": 4.0}})
     b = write_run(tmp_path / "b", {"GG-CNN": {"all": 48.0, "10": 8.0}}, seconds=3.0)
-    c = write_run(tmp_path / "c", {"Ours-CNN": {"0": 30.0, "10": 50.0}})
+    c = write_run(tmp_path / "c", {"Ours-CNN": {"0": 30.0, "10": 50.0}}, device="cpu")
     out = tmp_path / "merged"
     merged = merge_folders([tmp_path / "a", tmp_path / "b", tmp_path / "c"], out)
 
@@ -38,6 +38,7 @@ def test_merge_joins_methods_and_budget_groups_in_budget_order(tmp_path):
     assert merged["Ours-CNN"]["10"]["mean"] == 50.0
     assert merged["_meta"]["budgets"] == ["0", "10", "320", "all"]
     assert merged["_meta"]["merged_from"][str(tmp_path / "b")]["timings"] == {"GG-CNN": {"seconds": 3.0}}
+    assert [f["machine"]["devices"] for f in merged["_meta"]["merged_from"].values()] == [["cuda:0"]] * 2 + [["cpu"]]
     assert json.loads((out / "baselines_sweep.json").read_text()) == merged
     assert sorted((out / "baselines_predictions.jsonl").read_text().splitlines(True)) == sorted(a + b + c)
     assert (out / "baselines_sweep.png").stat().st_size > 10_000
