@@ -102,15 +102,32 @@ def _kernel(config: GPConfig, lengthscale: jax.Array, variance: jax.Array, n_dim
     return cls(lengthscale=lengthscale, variance=variance, n_dims=n_dims, compute_engine=engine)
 
 
-def heuristic_kernel(codes, labels_mask, config: GPConfig):
-    """The kernel a fit starts from: lengthscale = ``config.lengthscale`` x the labels' mean distance."""
+def mean_pair_distance(codes, labels_mask, rows_per_block: int = 64):
+    """Mean Euclidean distance over the pairs of distinct masked-in rows of ``codes (N, D)``;
+    ``sqrt(2 D)`` without a pair.
+
+    Row block by row block: the ``(N, N)`` matrix is never held, so a sweep's vmapped fits of a few
+    thousand codes each fit in memory (290 fits of 5,850 codes would need 40 GB at once).
+    """
     n, d = codes.shape
     m = labels_mask.astype(codes.dtype)
-    pair = m[:, None] * m[None, :] * (1.0 - jnp.eye(n))
     sq = jnp.sum(jnp.square(codes), -1)
-    gram = jnp.matmul(codes, codes.T, precision=jax.lax.Precision.HIGHEST)  # not TF32: see lgps_jax.kernels
-    dist = jnp.sqrt(jnp.maximum(sq[:, None] + sq[None, :] - 2.0 * gram, 0.0) + 1e-12)
-    mean_dist = jnp.where(pair.sum() > 0, jnp.sum(pair * dist) / jnp.maximum(pair.sum(), 1.0), jnp.sqrt(2.0 * d))
+
+    def row_sum(row):  # sum over j != i of m_j |x_i - x_j|
+        i, x, x_sq = row
+        gram = jnp.matmul(codes, x, precision=jax.lax.Precision.HIGHEST)  # not TF32: see lgps_jax.kernels
+        dist = jnp.sqrt(jnp.maximum(x_sq + sq - 2.0 * gram, 0.0) + 1e-12)
+        return jnp.sum(jnp.where(jnp.arange(n) == i, 0.0, m * dist))
+
+    total = jnp.sum(m * jax.lax.map(row_sum, (jnp.arange(n), codes, sq), batch_size=rows_per_block))
+    pairs = m.sum() * (m.sum() - 1.0)
+    return jnp.where(pairs > 0, total / jnp.maximum(pairs, 1.0), jnp.sqrt(2.0 * d))
+
+
+def heuristic_kernel(codes, labels_mask, config: GPConfig):
+    """The kernel a fit starts from: lengthscale = ``config.lengthscale`` x the labels' mean distance."""
+    d = codes.shape[1]
+    mean_dist = mean_pair_distance(codes, labels_mask)
     shape = (d,) if config.hyperparameters == "ard" else ()
     lengthscale = jnp.full(shape, config.lengthscale * mean_dist, codes.dtype)
     return _kernel(config, lengthscale, jnp.asarray(config.variance, codes.dtype), d)

@@ -63,6 +63,20 @@ def test_padded_masked_fit_equals_unpadded_fit():
     np.testing.assert_allclose(gp.predict(padded, xt)[0], gp.predict(plain, xt)[0], atol=2e-4)
 
 
+@pytest.mark.parametrize("n_masked", [0, 1, 2, 37, 130])
+def test_mean_pair_distance_equals_the_dense_mean_over_distinct_pairs(n_masked):
+    rng = np.random.default_rng(n_masked)
+    codes = rng.normal(size=(130, 8)) * 3.0
+    mask = np.zeros(130, bool)
+    mask[rng.permutation(130)[:n_masked]] = True
+    x = codes[mask]
+    dist = np.linalg.norm(x[:, None] - x[None, :], axis=-1)
+    # Blocks of 16 rows leave a partial last block (130 = 8 x 16 + 2).
+    got = float(gp.mean_pair_distance(jnp.asarray(codes, jnp.float32), jnp.asarray(mask), rows_per_block=16))
+    want = dist.sum() / (n_masked * (n_masked - 1)) if n_masked > 1 else np.sqrt(2.0 * 8)
+    assert got == pytest.approx(want, rel=1e-5)
+
+
 def test_more_labels_than_inducing_points_learns_inducing_inputs():
     x, y = _toy(n=60)
     config = gp.GPConfig(num_inducing=16, steps=150)
