@@ -112,7 +112,9 @@ def plot(summary: dict, test_scenes_shape: tuple[int, int], path: Path):
         xs = np.array([np.mean(v["n_labels"]) for v in per_budget.values()])
         mean = np.array([v["mean"] for v in per_budget.values()])
         std = np.array([v["std"] for v in per_budget.values()])
-        line, = ax.plot(xs, mean, label=name, lw=1.8)
+        # Dots mark the measured budgets where there are few (a method measured at two budgets is
+        # otherwise a hard-to-see stub); the every-budget curves stay lines.
+        line, = ax.plot(xs, mean, label=name, lw=1.8, marker="o" if len(xs) <= 20 else None, ms=3.5)
         ax.fill_between(xs, mean - std, mean + std, color=line.get_color(), alpha=0.15)
     markers = iter("o^sv")
     for name, pts in PAPER.items():
