@@ -28,6 +28,13 @@ integer centre exactly ``image[cy - P/2 : cy + P/2, cx - P/2 : cx + P/2]``, whic
 Neighbours outside the image count as ``PatchConfig.fill`` (default 0, the middle of every
 channel's range), interpolated like any other pixel (OpenCV's ``BORDER_CONSTANT``).
 
+``extract_stack_patches`` cuts them from a stack of scenes ``(S, H, W, C)``, each grasp from its own
+scene, with the scene as a third, integer coordinate: its interpolation weights are exactly 1 and 0,
+so a patch is the one ``extract_patches`` cuts from its scene alone (to float rounding, 1e-5),
+wherever the scene sits in the stack. (Cutting from the scenes stacked into one tall image at ``y + s * H`` instead loses float32
+precision in ``y``: 0.004 px at row 45,000, patch values off by up to 0.006, and trainings that then
+depend on which other scenes were in the call.)
+
 Sampling is ``jax.scipy.ndimage.map_coordinates(order=1, mode="constant")``, one channel at a time
 (vmapped). A hand gather of the four neighbours (all channels per fetch) measured the same on CPU
 (ratio 1.01, 2-core box, 500 patches); ``experiments/bench_patches.py`` keeps it for the comparison.
@@ -136,22 +143,48 @@ def make_image7(rgb, depth, config: PatchConfig = PatchConfig()):
     return _image7(jnp.asarray(rgb), jnp.asarray(depth), jnp.asarray(low_mid_high), config.pixel_size)
 
 
-def _patch(image, pose, config: PatchConfig):
-    """One patch ``(P, P, C)`` of ``image (H, W, C)`` at ``pose (3,)`` [x, y, theta]."""
-    height, width, _ = image.shape
+def _grid(pose, config: PatchConfig):
+    """Image coordinates ``(x, y)``, each ``(P, P)``, of the patch pixels at ``pose (3,)`` [x, y, theta]."""
     c, s = jnp.cos(pose[2]), jnp.sin(pose[2])
     offsets = (jnp.arange(config.size, dtype=jnp.float32) - config.size / 2) * config.scale
     u, v = offsets[None, :], offsets[:, None]  # along / across the closing axis
-    x = pose[0] + u * c + v * s
-    y = pose[1] - u * s + v * c
+    return pose[0] + u * c + v * s, pose[1] - u * s + v * c
+
+
+def _sample(planes, leading, x, y, config: PatchConfig):
+    """Bilinear samples ``(P, P, C)`` of ``planes (..., H, W, C)`` at ``(x, y)``; ``leading``: the
+    integer coordinates of the axes before ``H`` (one ``(P, P)`` array each)."""
+    height, width = planes.shape[-3:-1]
 
     def channel(plane):
-        return map_coordinates(plane, [y, x], order=1, mode="constant", cval=config.fill)
+        return map_coordinates(plane, [*leading, y, x], order=1, mode="constant", cval=config.fill)
 
-    out = jax.vmap(channel, in_axes=2, out_axes=-1)(image)
+    out = jax.vmap(channel, in_axes=-1, out_axes=-1)(planes)
     # The four weights sum to 1 only up to rounding: pixels with no neighbour inside get the fill exactly.
     seen = (x >= -1) & (x < width) & (y >= -1) & (y < height)
-    return jnp.where(seen[..., None], out, jnp.asarray(config.fill, image.dtype))
+    return jnp.where(seen[..., None], out, jnp.asarray(config.fill, planes.dtype))
+
+
+def _patch(image, pose, config: PatchConfig):
+    """One patch ``(P, P, C)`` of ``image (H, W, C)`` at ``pose (3,)`` [x, y, theta]."""
+    x, y = _grid(pose, config)
+    return _sample(image, [], x, y, config)
+
+
+def _stack_patch(images, scene, pose, config: PatchConfig):
+    """One patch ``(P, P, C)`` of scene ``scene ()`` of ``images (S, H, W, C)`` at ``pose (3,)``."""
+    x, y = _grid(pose, config)
+    return _sample(images, [jnp.full_like(x, scene)], x, y, config)
+
+
+def _check_grasps(name: str, grasps) -> None:
+    if grasps.ndim != 2 or grasps.shape[-1] not in (3, 5):
+        raise ValueError(
+            f"{name}: grasps have shape {grasps.shape}; expected (N, 3) [x, y, theta] or (N, 5) "
+            "(a single grasp is grasps[None])"
+        )
+    if grasps.shape[0] == 0:
+        raise ValueError(f"{name}: got 0 grasps; expected at least one candidate")
 
 
 @functools.partial(jax.jit, static_argnames="config")
@@ -164,13 +197,30 @@ def extract_patches(image7, grasps, config: PatchConfig = PatchConfig()):
     """
     if image7.ndim != 3:
         raise ValueError(f"extract_patches: image7 has shape {image7.shape}; expected (H, W, C)")
-    if grasps.ndim != 2 or grasps.shape[-1] not in (3, 5):
-        raise ValueError(
-            f"extract_patches: grasps have shape {grasps.shape}; expected (N, 3) [x, y, theta] or (N, 5) "
-            "(a single grasp is grasps[None])"
-        )
-    if grasps.shape[0] == 0:
-        raise ValueError("extract_patches: got 0 grasps; expected at least one candidate")
+    _check_grasps("extract_patches", grasps)
     image7 = jnp.asarray(image7, jnp.float32)
     poses = jnp.asarray(grasps[:, :3], jnp.float32)
     return jax.vmap(_patch, in_axes=(None, 0, None))(image7, poses, config)
+
+
+@functools.partial(jax.jit, static_argnames="config")
+def extract_stack_patches(images7, scenes, grasps, config: PatchConfig = PatchConfig()):
+    """Patches ``(N, P, P, C)``, grasp ``n`` cut from scene ``scenes[n]`` of ``images7 (S, H, W, C)``.
+
+    ``scenes``: ``(N,)`` integer scene indices in ``[0, S)`` (outside it a patch is all fill, as jit cannot
+    raise on values); ``grasps``: as for ``extract_patches``.
+    Each patch equals ``extract_patches(images7[scenes[n]], grasps[n][None])`` (module docstring) up to
+    float rounding, and does not depend on the other scenes of the stack, without copying a scene
+    per grasp: training batches gather from many scenes at once this way.
+    """
+    if images7.ndim != 4:
+        raise ValueError(f"extract_stack_patches: images7 has shape {images7.shape}; expected (S, H, W, C)")
+    _check_grasps("extract_stack_patches", grasps)
+    if scenes.shape != grasps.shape[:1]:
+        raise ValueError(f"extract_stack_patches: scenes have shape {scenes.shape}; expected ({grasps.shape[0]},), "
+                         "one scene index per grasp")
+    images7 = jnp.asarray(images7, jnp.float32)
+    poses = jnp.asarray(grasps[:, :3], jnp.float32)
+    # Exact in float32 below 2**24 scenes, so the scene axis' interpolation weights are exactly 1 and 0.
+    scenes = jnp.asarray(scenes).astype(jnp.float32)
+    return jax.vmap(_stack_patch, in_axes=(None, 0, 0, None))(images7, scenes, poses, config)

@@ -29,7 +29,7 @@ from flax import nnx
 from tqdm.auto import tqdm
 
 from lgps_jax import checkpoint
-from lgps_jax.patches import PatchConfig, extract_patches
+from lgps_jax.patches import PatchConfig, extract_stack_patches
 from lgps_jax.vae import VAE, VAEConfig, init_vae, loss_terms, vae_graphdef
 
 TRAIN_STATE_KIND = "lgps_jax.vae_train_state"
@@ -86,31 +86,16 @@ def build_tables(candidates: np.ndarray, config: TrainConfig) -> tuple[PatchTabl
     return PatchTable(np.concatenate(copies)), PatchTable(val)
 
 
-def stack_images(images: jax.Array, patch_config: PatchConfig) -> jax.Array:
-    """Scene images ``(S, H, W, C)`` -> one tall image ``(S * (H + G), W, C)`` to cut patches from.
-
-    Each scene is followed by a gap of ``G`` rows of the fill value, wider than a patch's reach,
-    so a patch cut from the tall image at ``y + s * (H + G)`` equals the one cut from scene ``s``
-    alone. One gather over one image is what makes batches from many scenes cheap: indexing
-    ``images[s]`` per sample would copy a whole scene for every patch.
-    """
-    s, h, w, c = images.shape
-    gap = int(np.ceil(patch_config.size * patch_config.scale * 0.75)) + 2
-    filled = jnp.full((s, h + gap, w, c), patch_config.fill, images.dtype).at[:, :h].set(images)
-    return filled.reshape(s * (h + gap), w, c)
+def _cut(images: jax.Array, poses: jax.Array, patch_config: PatchConfig) -> jax.Array:
+    """Patches ``(B, P, P, C)`` for poses ``(B, 4)`` [scene, x, y, theta] of ``images (S, H, W, C)``."""
+    return extract_stack_patches(images, poses[:, 0].astype(jnp.int32), poses[:, 1:], patch_config)
 
 
-def _cut(tall: jax.Array, scene_rows: int, poses: jax.Array, patch_config: PatchConfig) -> jax.Array:
-    """Patches ``(B, P, P, C)`` for poses ``(B, 4)`` [scene, x, y, theta] over a ``stack_images`` image."""
-    shifted = poses[:, 1:].at[:, 1].add(poses[:, 0] * scene_rows)
-    return extract_patches(tall, shifted, patch_config)
-
-
-@partial(jax.jit, static_argnames=("scene_rows", "graphdef", "optimizer", "vae_config", "patch_config"),
+@partial(jax.jit, static_argnames=("graphdef", "optimizer", "vae_config", "patch_config"),
          donate_argnames=("params", "opt_state"))
-def _train_step(params, opt_state, tall, poses, key, *, scene_rows, graphdef, optimizer, vae_config, patch_config):
+def _train_step(params, opt_state, images, poses, key, *, graphdef, optimizer, vae_config, patch_config):
     """One optimiser step on the batch at ``poses (B, 4)``; returns params, optimiser state, loss."""
-    patches = _cut(tall, scene_rows, poses, patch_config)
+    patches = _cut(images, poses, patch_config)
 
     def objective(p):
         return loss_terms(graphdef, p, patches, key, vae_config.beta)["loss"]
@@ -120,24 +105,21 @@ def _train_step(params, opt_state, tall, poses, key, *, scene_rows, graphdef, op
     return optax.apply_updates(params, updates), opt_state, loss
 
 
-@partial(jax.jit, static_argnames=("scene_rows", "graphdef", "vae_config", "patch_config"))
-def _eval_batch(params, tall, poses, key, *, scene_rows, graphdef, vae_config, patch_config):
-    patches = _cut(tall, scene_rows, poses, patch_config)
+@partial(jax.jit, static_argnames=("graphdef", "vae_config", "patch_config"))
+def _eval_batch(params, images, poses, key, *, graphdef, vae_config, patch_config):
+    patches = _cut(images, poses, patch_config)
     return loss_terms(graphdef, params, patches, key, vae_config.beta)
 
 
-def evaluate(params, tall, scene_rows: int, table: PatchTable, vae_config: VAEConfig, patch_config: PatchConfig,
+def evaluate(params, images, table: PatchTable, vae_config: VAEConfig, patch_config: PatchConfig,
              batch_size: int = 256, seed: int = 0) -> dict[str, float]:
-    """Mean loss terms over a whole table (a fixed key, so epochs are comparable).
-
-    ``tall``, ``scene_rows``: the images as ``stack_images`` lays them out, and rows per scene.
-    """
+    """Mean loss terms over a whole table of ``images (S, H, W, 7)`` (a fixed key, so epochs are comparable)."""
     graphdef = vae_graphdef(vae_config)
     totals, count = {}, 0
     key = jax.random.key(seed)
     for start in range(0, len(table), batch_size):
         poses = jnp.asarray(table.poses[start : start + batch_size])
-        terms = _eval_batch(params, tall, poses, key, scene_rows=scene_rows, graphdef=graphdef,
+        terms = _eval_batch(params, images, poses, key, graphdef=graphdef,
                             vae_config=vae_config, patch_config=patch_config)
         n = poses.shape[0]
         for k, v in terms.items():
@@ -193,8 +175,7 @@ def train_vae(
         history, start_epoch = meta["history"], meta["epoch"] + 1
         best_val, bad_epochs = meta["best_val"], meta["bad_epochs"]
 
-    tall = stack_images(jnp.asarray(images), patch_config)
-    scene_rows = tall.shape[0] // images.shape[0]
+    images = jnp.asarray(images, jnp.float32)
     n_steps = len(train_table) // train_config.batch_size
     key = jax.random.key(train_config.seed + 1)
     started = time.perf_counter()
@@ -213,13 +194,13 @@ def train_vae(
         epoch_key = jax.random.fold_in(key, epoch)
         for i in bar:
             params, opt_state, loss = _train_step(
-                params, opt_state, tall, batches[i], jax.random.fold_in(epoch_key, i), scene_rows=scene_rows,
+                params, opt_state, images, batches[i], jax.random.fold_in(epoch_key, i),
                 graphdef=graphdef, optimizer=optimizer, vae_config=vae_config, patch_config=patch_config)
             losses.append(loss)
             if i % 50 == 0:
                 bar.set_postfix(loss=f"{float(loss):.1f}")
         losses = [np.asarray(jnp.stack(losses))]
-        val = evaluate(params, tall, scene_rows, val_table, vae_config, patch_config)
+        val = evaluate(params, images, val_table, vae_config, patch_config)
         train_loss = float(np.concatenate(losses).mean())
         improved = val["loss"] < best_val
         best_val = min(best_val, val["loss"])

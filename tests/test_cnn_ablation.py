@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import jax
@@ -16,7 +17,6 @@ from lgps_jax.baselines.cnn_ablation import (CNNConfig, PatchClassifier, PoseLab
 from lgps_jax.geometry import DEFAULT_HEIGHT
 from lgps_jax.patches import PatchConfig, make_image7
 from lgps_jax.vae import VAEConfig
-from lgps_jax.vae_training import stack_images
 
 TINY_VAE = VAEConfig(patch_size=16, widths=(8, 16), hidden=32, latent_dim=4)
 TINY = CNNConfig(vae=TINY_VAE, patch=PatchConfig(size=16, scale=2.0), steps=60, batch=16, lr=3e-3, eval_every=20,
@@ -59,14 +59,12 @@ def test_a_few_steps_lower_the_training_and_validation_loss():
     rng = np.random.default_rng(0)
     scenes = [synthetic_scene(rng, 3) for _ in range(2)]
     images7 = jnp.stack([make_image7(rgb, depth, TINY.patch) for rgb, depth, _, _ in scenes])
-    tall = stack_images(images7, TINY.patch)
-    rows = tall.shape[0] // len(scenes)
     scene = np.concatenate([np.full(len(p) + len(n), i) for i, (_, _, p, n) in enumerate(scenes)])
     grasp = np.concatenate([g for _, _, p, n in scenes for g in (p, n)])
     y = np.concatenate([np.r_[np.ones(len(p)), np.zeros(len(n))] for _, _, p, n in scenes])
     labels = PoseLabels(jnp.asarray(scene[None], jnp.int32), jnp.asarray(grasp[None, :, :3]),
                         jnp.asarray(y[None], jnp.float32), jnp.ones((1, len(y)), bool))
-    trained = train_classifiers(TINY, tall, rows, labels, labels, jax.random.key(0))
+    trained = train_classifiers(TINY, images7, labels, labels, jax.random.key(0))
     assert trained.train_loss.shape == (3, 1) and trained.val_history.shape == (3, 1)
     # Chance level of the balanced labels is log 2 = 0.69; both losses must fall well below it.
     assert trained.train_loss[-1, 0] < 0.7 * trained.train_loss[0, 0]
@@ -93,6 +91,26 @@ def test_selection_picks_the_candidate_that_looks_like_the_positives():
     np.testing.assert_allclose(out.grasp[0, 0], [*candidates[square], 30.0, DEFAULT_HEIGHT])
     # No labels: every candidate scores 0 and the opening is LGPS's default.
     assert out.score[1, 0] == 0.0 and out.grasp[1, 0, 3] == TINY.default_opening
+
+
+def test_a_run_does_not_depend_on_the_other_runs_of_its_call():
+    rng = np.random.default_rng(2)
+    train = [synthetic_scene(rng, 2) for _ in range(3)]
+    rgb, depth = np.stack([s[0] for s in train]), np.stack([s[1] for s in train])
+    grasp = np.concatenate([g for _, _, p, n in train for g in (p, n)])
+    scene = np.repeat(np.arange(3), 4)
+    positive = np.tile(np.r_[np.ones(2, bool), np.zeros(2, bool)], 3)
+    first = Labels(scene[4:], grasp[4:], positive[4:])  # scenes 1 and 2
+    other = Labels(scene[:8], grasp[:8], positive[:8])  # scenes 0 and 1: the stack of used scenes changes
+    test_rgb, test_depth, test_pos, test_neg = synthetic_scene(np.random.default_rng(8), 2)
+    candidates = np.concatenate([test_pos, test_neg])[:, :3]
+    config = dataclasses.replace(TINY, steps=40)
+    alone = fit_and_select(config, rgb, depth, [first], test_rgb[None], test_depth[None], [candidates], seed=3)
+    both = fit_and_select(config, rgb, depth, [first, other], test_rgb[None], test_depth[None], [candidates], seed=3)
+    # Same folds, weights, augmentation and patches, so the same numbers, not merely close ones.
+    np.testing.assert_array_equal(both.score[0], alone.score[0])
+    np.testing.assert_array_equal(both.grasp[0], alone.grasp[0])
+    assert both.best_step[0] == alone.best_step[0]
 
 
 def test_label_split_is_five_folds_and_none_for_one_label():

@@ -13,7 +13,7 @@ import tifffile
 
 from lgps_jax.geometry import closing_axis, with_size
 from lgps_jax.normals import surface_normals
-from lgps_jax.patches import PatchConfig, extract_patches, make_image7
+from lgps_jax.patches import PatchConfig, extract_patches, extract_stack_patches, make_image7
 
 P = PatchConfig().size
 HALF = P // 2
@@ -155,6 +155,29 @@ def test_jit_vmap_shapes():
     np.testing.assert_allclose(np.asarray(batched[1]), -np.asarray(direct), atol=1e-6)
     # Any channel count works (the 7 is make_image7's).
     assert extract_patches(image[..., :2], poses, config).shape == (4, 16, 16, 2)
+
+
+def test_stack_patches_equal_the_scene_alone_wherever_it_sits():
+    # Deep enough that a tall image of the stack would put scene 1,500 at row 1,500 * 40 = 60,000,
+    # where float32 rows are 0.004 px apart.
+    config = PatchConfig(size=16, scale=1.5, fill=0.25)
+    scene = jnp.asarray(_random_image((40, 48, 7)))
+    stack = jnp.zeros((1501, 40, 48, 7), jnp.float32)
+    poses = jnp.array([[20.3, 17.6, 0.3], [5.0, 38.2, -1.1], [47.5, 0.4, 2.0]], jnp.float32)
+    alone = np.asarray(extract_patches(scene, poses, config))
+    for at in (0, 3, 1500):
+        got = extract_stack_patches(stack.at[at].set(scene), jnp.full(3, at), poses, config)
+        np.testing.assert_allclose(np.asarray(got), alone, atol=1e-5)
+    # Mixed scenes in one call, and no leak between neighbours: the zero scenes beside it stay zero
+    # inside the image and fill outside it.
+    mixed = np.asarray(extract_stack_patches(stack.at[3].set(scene), jnp.array([3, 2, 4]), poses, config))
+    np.testing.assert_allclose(mixed[0], alone[0], atol=1e-5)
+    outside = np.asarray(extract_patches(jnp.zeros_like(scene), poses, config))
+    np.testing.assert_array_equal(mixed[1:], outside[1:])
+    with pytest.raises(ValueError, match=r"scenes have shape \(2,\); expected \(3,\)"):
+        extract_stack_patches(stack[:4], jnp.zeros(2, jnp.int32), poses, config)
+    with pytest.raises(ValueError, match=r"images7 has shape \(40, 48, 7\); expected \(S, H, W, C\)"):
+        extract_stack_patches(scene, jnp.zeros(3, jnp.int32), poses, config)
 
 
 @pytest.mark.parametrize(

@@ -12,7 +12,7 @@ import pytest
 from lgps_jax import checkpoint
 from lgps_jax.patches import PatchConfig, extract_patches
 from lgps_jax.vae import VAEConfig, encode, init_vae, reconstruct
-from lgps_jax.vae_training import TrainConfig, load_model, save_model, stack_images, train_vae, _cut
+from lgps_jax.vae_training import TrainConfig, load_model, save_model, train_vae, _cut
 
 TINY = VAEConfig(patch_size=16, widths=(8, 16), hidden=32, latent_dim=4)
 TINY_PATCH = PatchConfig(size=16, scale=2.0)
@@ -54,11 +54,9 @@ def test_encode_is_per_candidate():
 
 def test_stacked_cut_equals_per_scene_extraction():
     images, cands = _data()
-    tall = stack_images(images, TINY_PATCH)
-    rows = tall.shape[0] // images.shape[0]
-    got = _cut(tall, rows, jnp.asarray(cands[:20]), TINY_PATCH)
+    got = _cut(images, jnp.asarray(cands[:20]), TINY_PATCH)
     want = jnp.concatenate([extract_patches(images[int(c[0])], c[None, 1:], TINY_PATCH) for c in cands[:20]])
-    np.testing.assert_allclose(got, want, atol=2e-4)
+    np.testing.assert_allclose(got, want, atol=1e-5)
 
 
 def test_training_decreases_validation_loss_and_resumes(tmp_path):

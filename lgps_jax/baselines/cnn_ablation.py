@@ -11,7 +11,7 @@ candidate 0, i.e. random choice), with the mean opening of the run's positives
 (``config.default_opening`` without positives) and the default jaw height.
 
 Patches are the ones LGPS encodes (``lgps_jax.patches``): training patches are cut inside the jitted
-step from one tall image of the used scenes (``lgps_jax.vae_training.stack_images``) at label poses
+step from the stack of the used scenes (``lgps_jax.patches.extract_stack_patches``) at label poses
 jittered by a small shift, a small rotation and a half turn (a parallel-jaw grasp is symmetric),
 so no patch cache is needed. Runs are looped over unless ``config.vmap_runs``, as for the other
 baselines (XLA makes grouped convolutions of a vmap over weights, slower on CPU and GPU alike).
@@ -34,10 +34,9 @@ from lgps_jax.baselines.fit import Labels, checked_labels, stack_rgbd
 from lgps_jax.baselines.train import runs_in_parallel, take_run
 from lgps_jax.geometry import DEFAULT_HEIGHT
 from lgps_jax.gp import GPConfig
-from lgps_jax.patches import PatchConfig, extract_patches, make_image7
+from lgps_jax.patches import PatchConfig, extract_patches, extract_stack_patches, make_image7
 from lgps_jax.select import choose
 from lgps_jax.vae import Encoder, VAEConfig
-from lgps_jax.vae_training import stack_images
 
 
 @dataclasses.dataclass(frozen=True)
@@ -97,7 +96,7 @@ class PatchClassifier(nnx.Module):
 
 
 class PoseLabels(NamedTuple):
-    """Padded labels of one run (leading ``(R,)`` when batched): ``scene (N,)`` int32 row of the tall
+    """Padded labels of one run (leading ``(R,)`` when batched): ``scene (N,)`` int32 index into the
     image, ``pose (N, 3)`` [x, y, theta], ``y (N,)`` float32 1 = positive, ``mask (N,)`` bool."""
 
     scene: jax.Array
@@ -128,9 +127,9 @@ class Selections(NamedTuple):
     best_step: np.ndarray
 
 
-def _cut(config: CNNConfig, tall, scene_rows: int, scene, pose):
-    """Patches ``(B, P, P, 7)`` at ``pose (B, 3)`` of scenes ``scene (B,)`` of a ``stack_images`` image."""
-    return extract_patches(tall, pose.at[:, 1].add(scene * scene_rows), config.patch)
+def _cut(config: CNNConfig, images, scene, pose):
+    """Patches ``(B, P, P, 7)`` at ``pose (B, 3)`` of scenes ``scene (B,)`` of ``images (S, H, W, 7)``."""
+    return extract_stack_patches(images, scene, pose, config.patch)
 
 
 def _jitter(config: CNNConfig, pose, key):
@@ -144,12 +143,12 @@ def _jitter(config: CNNConfig, pose, key):
     return pose + jnp.concatenate([shift, turn[:, None]], axis=1)
 
 
-def _train_step(config: CNNConfig, graphdef, scene_rows: int, tall, labels: PoseLabels, carry, key):
+def _train_step(config: CNNConfig, graphdef, images, labels: PoseLabels, carry, key):
     """One Adam step of one run: ``carry`` = (params, opt_state) -> (carry, loss ``()``)."""
     params, opt_state = carry
     k_pick, k_aug = jax.random.split(key)
     rows = jax.random.choice(k_pick, labels.mask.shape[0], (config.batch,), p=labels.mask / labels.mask.sum())
-    patches = _cut(config, tall, scene_rows, labels.scene[rows], _jitter(config, labels.pose[rows], k_aug))
+    patches = _cut(config, images, labels.scene[rows], _jitter(config, labels.pose[rows], k_aug))
 
     def loss_fn(p):
         return optax.sigmoid_binary_cross_entropy(nnx.merge(graphdef, p)(patches), labels.y[rows]).mean()
@@ -159,9 +158,9 @@ def _train_step(config: CNNConfig, graphdef, scene_rows: int, tall, labels: Pose
     return (optax.apply_updates(params, updates), opt_state), loss
 
 
-def _loss_sum(config: CNNConfig, graphdef, scene_rows: int, tall, labels: PoseLabels, params):
+def _loss_sum(config: CNNConfig, graphdef, images, labels: PoseLabels, params):
     """Summed un-augmented loss ``()`` of one run over its unmasked labels (one chunk)."""
-    patches = _cut(config, tall, scene_rows, labels.scene, labels.pose)
+    patches = _cut(config, images, labels.scene, labels.pose)
     losses = optax.sigmoid_binary_cross_entropy(nnx.merge(graphdef, params)(patches), labels.y)
     return jnp.sum(jnp.where(labels.mask, losses, 0.0))
 
@@ -170,17 +169,17 @@ def _logits(graphdef, params, patches):
     return nnx.merge(graphdef, params)(patches)
 
 
-_STATIC = ("config", "graphdef", "scene_rows")
+_STATIC = ("config", "graphdef")
 _step_one = jax.jit(_train_step, static_argnames=_STATIC)
-_step_all = jax.jit(jax.vmap(_train_step, in_axes=(None, None, None, None, 0, 0, 0)), static_argnames=_STATIC)
+_step_all = jax.jit(jax.vmap(_train_step, in_axes=(None, None, None, 0, 0, 0)), static_argnames=_STATIC)
 _loss_one = jax.jit(_loss_sum, static_argnames=_STATIC)
-_loss_all = jax.jit(jax.vmap(_loss_sum, in_axes=(None, None, None, None, 0, 0)), static_argnames=_STATIC)
+_loss_all = jax.jit(jax.vmap(_loss_sum, in_axes=(None, None, None, 0, 0)), static_argnames=_STATIC)
 _logits_one = jax.jit(_logits, static_argnames="graphdef")
 _logits_all = jax.jit(jax.vmap(_logits, in_axes=(None, 0, None)), static_argnames="graphdef")
 _choose_all = jax.jit(jax.vmap(choose, in_axes=(0, None, 0)))
 
 
-def validation_loss(config: CNNConfig, graphdef, scene_rows: int, tall, labels: PoseLabels, params) -> np.ndarray:
+def validation_loss(config: CNNConfig, graphdef, images, labels: PoseLabels, params) -> np.ndarray:
     """Mean loss ``(R,)`` of every run over its validation labels ``(R, V)``; NaN where a run has none."""
     n = labels.mask.shape[1]
     padded = -(-n // config.score_batch) * config.score_batch
@@ -189,21 +188,21 @@ def validation_loss(config: CNNConfig, graphdef, scene_rows: int, tall, labels: 
     for start in range(0, padded, config.score_batch):
         chunk = jax.tree.map(lambda a: a[:, start : start + config.score_batch], labels)
         if runs_in_parallel(config):
-            total += np.asarray(_loss_all(config, graphdef, scene_rows, tall, chunk, params))
+            total += np.asarray(_loss_all(config, graphdef, images, chunk, params))
         else:
-            total += np.array([float(_loss_one(config, graphdef, scene_rows, tall, take_run(chunk, r),
+            total += np.array([float(_loss_one(config, graphdef, images, take_run(chunk, r),
                                                take_run(params, r))) for r in range(len(total))])
     count = np.asarray(labels.mask).sum(axis=1)
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(count > 0, total / count, np.nan)
 
 
-def train_classifiers(config: CNNConfig, tall, scene_rows: int, train_labels: PoseLabels, val_labels: PoseLabels,
+def train_classifiers(config: CNNConfig, images, train_labels: PoseLabels, val_labels: PoseLabels,
                       key) -> TrainedClassifiers:
     """Trains ``R`` classifiers, each on its ``train_labels``, early-stopped on its ``val_labels``.
 
     Args:
-      tall: ``stack_images`` of the scenes' ``make_image7`` images; ``scene_rows`` its rows per scene.
+      images: the scenes' ``make_image7`` images ``(S, H, W, 7)``, indexed by the labels' ``scene``.
       train_labels, val_labels: :class:`PoseLabels` with a leading run axis ``(R, N)``. A run whose
         validation labels are all masked trains for all steps and keeps its last weights.
       key: PRNG key; run ``r`` gets its own initialisation and augmentation stream.
@@ -223,10 +222,10 @@ def train_classifiers(config: CNNConfig, tall, scene_rows: int, train_labels: Po
     stopped = train_early_stopped(
         config,
         carries,
-        step_all=lambda carry, keys: _step_all(config, graphdef, scene_rows, tall, train_labels, carry, keys),
-        step_one=lambda r, carry, k: _step_one(config, graphdef, scene_rows, tall, run_labels[r], carry, k),
+        step_all=lambda carry, keys: _step_all(config, graphdef, images, train_labels, carry, keys),
+        step_one=lambda r, carry, k: _step_one(config, graphdef, images, run_labels[r], carry, k),
         evaluated=lambda carry: carry[0],
-        validate=lambda params: validation_loss(config, graphdef, scene_rows, tall, val_labels, params),
+        validate=lambda params: validation_loss(config, graphdef, images, val_labels, params),
         has_val=np.asarray(val_labels.mask).any(axis=1),
         parallel=parallel,
         key=key_train,
@@ -316,15 +315,12 @@ def fit_and_select(
         used = sorted({int(s) for r in learning for s in checked[r][0]})
         index_of = {s: i for i, s in enumerate(used)}
         images7 = jnp.stack([make_image7(train_rgb[s], train_depth[s], config.patch) for s in used])
-        tall = stack_images(images7, config.patch)
-        del images7
-        scene_rows = tall.shape[0] // len(used)
 
         def part(which):
             return _pose_labels([tuple(a[idx[which]] for a in checked[r]) for r, idx in zip(learning, splits)], index_of)
 
-        trained = train_classifiers(config, tall, scene_rows, part(0), part(1), jax.random.key(seed))
-        del tall
+        trained = train_classifiers(config, images7, part(0), part(1), jax.random.key(seed))
+        del images7
     n_runs, n_test = len(labels), len(test_rgb)
     grasps = np.zeros((n_runs, n_test, 5), np.float32)
     scores = np.zeros((n_runs, n_test), np.float32)
