@@ -161,8 +161,8 @@ def test_stack_patches_equal_the_scene_alone_wherever_it_sits():
     # Deep enough that a tall image of the stack would put scene 1,500 at row 1,500 * 40 = 60,000,
     # where float32 rows are 0.004 px apart.
     config = PatchConfig(size=16, scale=1.5, fill=0.25)
-    scene = jnp.asarray(_random_image((40, 48, 7)))
-    stack = jnp.zeros((1501, 40, 48, 7), jnp.float32)
+    scene = jnp.asarray(_random_image((40, 48, 2)))  # any channel count: two keep the stack small
+    stack = jnp.zeros((1501, 40, 48, 2), jnp.float32)
     poses = jnp.array([[20.3, 17.6, 0.3], [5.0, 38.2, -1.1], [47.5, 0.4, 2.0]], jnp.float32)
     alone = np.asarray(extract_patches(scene, poses, config))
     for at in (0, 3, 1500):
@@ -176,7 +176,7 @@ def test_stack_patches_equal_the_scene_alone_wherever_it_sits():
     np.testing.assert_array_equal(mixed[1:], outside[1:])
     with pytest.raises(ValueError, match=r"scenes have shape \(2,\); expected \(3,\)"):
         extract_stack_patches(stack[:4], jnp.zeros(2, jnp.int32), poses, config)
-    with pytest.raises(ValueError, match=r"images7 has shape \(40, 48, 7\); expected \(S, H, W, C\)"):
+    with pytest.raises(ValueError, match=r"images7 has shape \(40, 48, 2\); expected \(S, H, W, C\)"):
         extract_stack_patches(scene, jnp.zeros(3, jnp.int32), poses, config)
 
 
