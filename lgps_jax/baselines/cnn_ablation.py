@@ -97,7 +97,8 @@ class PatchClassifier(nnx.Module):
 
 class PoseLabels(NamedTuple):
     """Padded labels of one run (leading ``(R,)`` when batched): ``scene (N,)`` int32 index into the
-    image, ``pose (N, 3)`` [x, y, theta], ``y (N,)`` float32 1 = positive, ``mask (N,)`` bool."""
+    stack of scene images, ``pose (N, 3)`` [x, y, theta], ``y (N,)`` float32 1 = positive, ``mask (N,)``
+    bool."""
 
     scene: jax.Array
     pose: jax.Array
