@@ -31,9 +31,9 @@ channel's range), interpolated like any other pixel (OpenCV's ``BORDER_CONSTANT`
 ``extract_stack_patches`` cuts them from a stack of scenes ``(S, H, W, C)``, each grasp from its own
 scene, with the scene as a third, integer coordinate: its interpolation weights are exactly 1 and 0,
 so a patch is the one ``extract_patches`` cuts from its scene alone (to float rounding, 1e-5),
-wherever the scene sits in the stack. (Cutting from the scenes stacked into one tall image at ``y + s * H`` instead loses float32
-precision in ``y``: 0.004 px at row 45,000, patch values off by up to 0.006, and trainings that then
-depend on which other scenes were in the call.)
+wherever the scene sits in the stack. Cutting from the scenes stacked into one tall image at
+``y + s * H`` instead loses float32 precision in ``y`` (0.004 px at row 45,000, patch values off by
+up to 0.006), and a training run then depends on which other scenes were in its call.
 
 Sampling is ``jax.scipy.ndimage.map_coordinates(order=1, mode="constant")``, one channel at a time
 (vmapped). A hand gather of the four neighbours (all channels per fetch) measured the same on CPU
@@ -207,11 +207,11 @@ def extract_patches(image7, grasps, config: PatchConfig = PatchConfig()):
 def extract_stack_patches(images7, scenes, grasps, config: PatchConfig = PatchConfig()):
     """Patches ``(N, P, P, C)``, grasp ``n`` cut from scene ``scenes[n]`` of ``images7 (S, H, W, C)``.
 
-    ``scenes``: ``(N,)`` integer scene indices in ``[0, S)`` (outside it a patch is all fill, as jit cannot
-    raise on values); ``grasps``: as for ``extract_patches``.
-    Each patch equals ``extract_patches(images7[scenes[n]], grasps[n][None])`` (module docstring) up to
-    float rounding, and does not depend on the other scenes of the stack, without copying a scene
-    per grasp: training batches gather from many scenes at once this way.
+    ``scenes``: ``(N,)`` integer scene indices in ``[0, S)`` (outside it a patch is all fill, as jit
+    cannot raise on values); ``grasps``: as for ``extract_patches``. Patch ``n`` equals
+    ``extract_patches(images7[scenes[n]], grasps[n][None])`` up to float rounding and does not depend
+    on the other scenes of the stack (module docstring). No scene is copied per grasp, which is what
+    lets a training batch gather from many scenes at once.
     """
     if images7.ndim != 4:
         raise ValueError(f"extract_stack_patches: images7 has shape {images7.shape}; expected (S, H, W, C)")
