@@ -160,7 +160,7 @@ def _sample(planes, leading, x, y, config: PatchConfig):
         return map_coordinates(plane, [*leading, y, x], order=1, mode="constant", cval=config.fill)
 
     out = jax.vmap(channel, in_axes=-1, out_axes=-1)(planes)
-    # The four weights sum to 1 only up to rounding: pixels with no neighbour inside get the fill exactly.
+    # The weights sum to 1 only up to rounding: pixels with no neighbour inside get the fill exactly.
     seen = (x >= -1) & (x < width) & (y >= -1) & (y < height)
     return jnp.where(seen[..., None], out, jnp.asarray(config.fill, planes.dtype))
 

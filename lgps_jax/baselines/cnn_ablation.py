@@ -128,11 +128,6 @@ class Selections(NamedTuple):
     best_step: np.ndarray
 
 
-def _cut(config: CNNConfig, images, scene, pose):
-    """Patches ``(B, P, P, 7)`` at ``pose (B, 3)`` of scenes ``scene (B,)`` of ``images (S, H, W, 7)``."""
-    return extract_stack_patches(images, scene, pose, config.patch)
-
-
 def _jitter(config: CNNConfig, pose, key):
     """Poses ``(B, 3)`` moved by the training augmentation."""
     k_shift, k_turn, k_half = jax.random.split(key, 3)
@@ -149,7 +144,8 @@ def _train_step(config: CNNConfig, graphdef, images, labels: PoseLabels, carry, 
     params, opt_state = carry
     k_pick, k_aug = jax.random.split(key)
     rows = jax.random.choice(k_pick, labels.mask.shape[0], (config.batch,), p=labels.mask / labels.mask.sum())
-    patches = _cut(config, images, labels.scene[rows], _jitter(config, labels.pose[rows], k_aug))
+    pose = _jitter(config, labels.pose[rows], k_aug)
+    patches = extract_stack_patches(images, labels.scene[rows], pose, config.patch)
 
     def loss_fn(p):
         return optax.sigmoid_binary_cross_entropy(nnx.merge(graphdef, p)(patches), labels.y[rows]).mean()
@@ -161,7 +157,7 @@ def _train_step(config: CNNConfig, graphdef, images, labels: PoseLabels, carry, 
 
 def _loss_sum(config: CNNConfig, graphdef, images, labels: PoseLabels, params):
     """Summed un-augmented loss ``()`` of one run over its unmasked labels (one chunk)."""
-    patches = _cut(config, images, labels.scene, labels.pose)
+    patches = extract_stack_patches(images, labels.scene, labels.pose, config.patch)
     losses = optax.sigmoid_binary_cross_entropy(nnx.merge(graphdef, params)(patches), labels.y)
     return jnp.sum(jnp.where(labels.mask, losses, 0.0))
 
