@@ -14,10 +14,12 @@ from lgps_jax.select import Encoder
 from lgps_jax.sweep import SweepProblem, build_problem, with_label_copies
 
 
-def encode_scene_grasps(encoder: Encoder, scenes, grasps_per_scene, batch: int = 256) -> list[np.ndarray]:
+def encode_scene_grasps(encoder: Encoder, scenes, grasps_per_scene, batch: int = 64) -> list[np.ndarray]:
     """Codes ``[(K_i, D)]`` of ``grasps_per_scene[i] (K_i, 3 or 5)`` on ``scenes[i]``.
 
     Grasps are encoded in batches of ``batch`` (the last one padded), so the encoder compiles once.
+    64 is the fastest per patch on a CPU (measured: 257 patches/s against 215 at 256) and pads a
+    scene's last batch less.
     """
     out = []
     for scene, grasps in zip(scenes, grasps_per_scene):
@@ -34,28 +36,25 @@ def encode_scene_grasps(encoder: Encoder, scenes, grasps_per_scene, batch: int =
     return out
 
 
-def encode_label_copies(encoder: Encoder, scenes, jitter: LabelJitter) -> np.ndarray:
-    """Codes ``(L, K, D)`` of every label of ``label_pool(scenes, all scenes)`` and of its
-    jittered copies, in the pool's order (for ``lgps_jax.sweep.with_label_copies``)."""
-    pool = label_pool(scenes, np.arange(len(scenes)))
-    grasps = jitter_grasps(pool.grasps, jitter)
-    k = grasps.shape[1]
-    per_scene = encode_scene_grasps(
-        encoder, scenes, [grasps[pool.scene_index == i].reshape(-1, 5) for i in range(len(scenes))])
-    # label_pool orders labels scene by scene, so concatenating per-scene codes keeps its order.
-    return np.concatenate(per_scene).reshape(len(pool.grasps), k, -1)
-
-
 def encode_problem(encoder: Encoder, scenes, candidates, budgets, n_replicates: int, seed: int = 0,
                    jitter: LabelJitter = LabelJitter()) -> tuple[SweepProblem, float]:
     """A sweep's problem (``lgps_jax.sweep.build_problem``) with codes from ``encoder``: every scene's
-    candidates ``candidates[i] (C_i, 3)`` and every label with its ``jitter`` copies.
+    candidates ``candidates[i] (C_i, 3)`` and every label of ``label_pool(scenes, all scenes)`` with
+    its ``jitter`` copies (the label itself first).
 
     Returns the problem and the seconds spent encoding.
     """
     t0 = time.perf_counter()
-    cand_codes = encode_scene_grasps(encoder, scenes, candidates)
-    copy_codes = encode_label_copies(encoder, scenes, jitter)
+    pool = label_pool(scenes, np.arange(len(scenes)))
+    copies = jitter_grasps(pool.grasps, jitter)  # (L, K, 5)
+    n_copies = copies.shape[1]
+    candidates = [np.asarray(c, np.float32).reshape(-1, 3) for c in candidates]
+    # One pass per scene over its candidates and its labels' copies: one image7 and one padded tail.
+    grasps = [np.concatenate([c, copies[pool.scene_index == i].reshape(-1, 5)[:, :3]]) for i, c in enumerate(candidates)]
+    codes = encode_scene_grasps(encoder, scenes, grasps)
+    cand_codes = [z[: len(c)] for z, c in zip(codes, candidates)]
+    # label_pool orders labels scene by scene, so concatenating per-scene codes keeps its order.
+    copy_codes = np.concatenate([z[len(c):] for z, c in zip(codes, candidates)]).reshape(len(pool.grasps), n_copies, -1)
     seconds = time.perf_counter() - t0
     problem = build_problem(scenes, candidates, cand_codes, copy_codes[:, 0], budgets, n_replicates, seed)
     return with_label_copies(problem, copy_codes), seconds

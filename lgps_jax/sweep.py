@@ -124,7 +124,7 @@ def with_label_copies(problem: SweepProblem, copy_codes) -> SweepProblem:
     """The same sweep where every drawn label brings all its codes ``copy_codes (L, K, D)``.
 
     Label ``l`` becomes training points ``l * K ... l * K + K - 1`` with its class and opening, and
-    every draw and its mask take all K (``lgps_jax.encoding.encode_label_copies`` makes the codes:
+    every draw and its mask take all K (``lgps_jax.encoding.encode_problem`` makes the codes:
     the label itself, then jittered copies). Budgets still count labels, not codes.
     """
     copy_codes = np.asarray(copy_codes, np.float32)
