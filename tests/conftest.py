@@ -5,7 +5,15 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-import lgps_jax  # noqa: F401  (sets XLA_FLAGS before jax is imported)
+# Tests compile hundreds of small programs and run each a few times. At LLVM's level 3 (XLA's
+# default) a program with one threefry draw takes ~3.5 s to compile on the CI's CPU, at level 2
+# 0.25 s; the suite runs ~20 % faster. Semantics are the same: encoder codes and VAE updates come
+# out bit-identical, GP scores within 4e-7. Notebook kernels and subprocesses inherit the flag. The
+# library itself keeps XLA's default, under which its committed results were made.
+if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} --xla_backend_optimization_level=2".strip()
+
+import lgps_jax  # noqa: E402, F401  (sets XLA_FLAGS before jax is imported)
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
