@@ -6,8 +6,8 @@ import os
 from pathlib import Path
 
 # Tests compile hundreds of small programs and run each a few times. At LLVM's level 3 (XLA's
-# default) a program with one threefry draw takes ~3.5 s to compile on the CI's CPU, at level 2
-# 0.25 s; the suite runs ~20 % faster. Semantics are the same: encoder codes and VAE updates come
+# default) a program with one threefry draw takes ~3.5 s to compile on a 2-core CI CPU, at level 2
+# 0.25 s; the suite ran in 486 s instead of 701 s. Semantics are the same: encoder codes and VAE updates come
 # out bit-identical, GP scores within 4e-7. Notebook kernels and subprocesses inherit the flag. The
 # library itself keeps XLA's default, under which its committed results were made.
 if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
