@@ -48,9 +48,9 @@ def encode_problem(encoder: Encoder, scenes, candidates, budgets, n_replicates: 
     pool = label_pool(scenes, np.arange(len(scenes)))
     copies = jitter_grasps(pool.grasps, jitter)  # (L, K, 5)
     n_copies = copies.shape[1]
-    candidates = [np.asarray(c, np.float32).reshape(-1, 3) for c in candidates]
     # One pass per scene over its candidates and its labels' copies: one image7 and one padded tail.
-    grasps = [np.concatenate([c, copies[pool.scene_index == i].reshape(-1, 5)[:, :3]]) for i, c in enumerate(candidates)]
+    grasps = [np.concatenate([np.asarray(c, np.float32)[:, :3], copies[pool.scene_index == i].reshape(-1, 5)[:, :3]])
+              for i, c in enumerate(candidates)]
     codes = encode_scene_grasps(encoder, scenes, grasps)
     cand_codes = [z[: len(c)] for z, c in zip(codes, candidates)]
     # label_pool orders labels scene by scene, so concatenating per-scene codes keeps its order.
