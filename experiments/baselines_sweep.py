@@ -66,7 +66,10 @@ def parse_budgets(text: str) -> list[int]:
 
 
 def parse_steps(text: str | None, methods, tiny: bool) -> dict[str, int]:
-    """``None`` -> defaults; ``"300"`` -> every method; ``"GR-ConvNet=300,GG-CNN=800"`` -> per method."""
+    """``None`` -> defaults; ``"300"`` -> every method; ``"GR-ConvNet=300,GG-CNN=800"`` -> per method.
+
+    A named method this run leaves out is ignored, so one ``--steps`` serves jobs of either network.
+    """
     steps = {m: TINY_STEPS if tiny else STEPS[m] for m in methods}
     if text is None:
         return steps
@@ -74,9 +77,10 @@ def parse_steps(text: str | None, methods, tiny: bool) -> dict[str, int]:
         return dict.fromkeys(methods, int(text))
     for item in text.split(","):
         name, value = item.split("=")
-        if name not in steps:
-            raise SystemExit(f"--steps: unknown method {name!r}; expected one of {list(steps)}")
-        steps[name] = int(value)
+        if name not in STEPS:
+            raise SystemExit(f"--steps: unknown method {name!r}; expected one of {list(STEPS)}")
+        if name in steps:
+            steps[name] = int(value)
     return steps
 
 

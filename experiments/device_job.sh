@@ -1,27 +1,31 @@
 #!/usr/bin/env bash
 # A GPU job on the device machine, from what `python -m experiments.pack_device` put in .carry/
-# (run with carry=[".carry"]); results under $OUT.
+# (run with carry=[".carry"]); results in $OUT/results.tar.gz (the device returns at most 8 files,
+# so a sweep of several jobs comes back as one archive: `tar xzf results.tar.gz`).
 #
 #   JOB=sim-vae MAXMIN=3 bash experiments/device_job.sh
-#       the simulation VAE, MAXMIN minutes of epochs -> $OUT/vae_sim.msgpack, $OUT/simvae/
+#       the simulation VAE, MAXMIN minutes of epochs -> vae_sim.msgpack, simvae/
 #   JOB=baselines LIMIT=560 JOBS="GG-CNN:all GG-CNN:320" LANES=3 bash experiments/device_job.sh
-#       experiments/baselines_gpu_lanes.sh on JOBS, ending LIMIT s after this script starts -> $OUT/sweep/
+#       experiments/baselines_gpu_lanes.sh on JOBS, ending LIMIT s after this script starts -> sweep/
 #
 # JOB_S (seconds per job of a method, measured on the GPU named; see baselines_gpu_lanes.sh) defaults
 # by the card; GG / GR set the step caps (the sweep's GPU step counts: 10,000 and 5,000).
 set -u
 t0=$(date +%s)
 : "${OUT:?results folder}" "${JOB:?sim-vae or baselines}"
+res=$(mktemp -d)
+# Whatever ends the job, what it wrote so far comes back.
+trap 'tar czf "$OUT/results.tar.gz" -C "$res" .' EXIT
 # gpjax 1.0.0 declares jax<0.11 and the device has jax 0.11.2: its wheels go in --no-deps.
-pip install -q --no-deps .carry/wheels/*.whl || exit 3
+python -m pip install -q --no-deps .carry/wheels/*.whl || exit 3
 python -c "import jax, gpjax; print('jax', jax.__version__, jax.devices(), 'gpjax', gpjax.__version__)" || exit 3
 gpu=$(nvidia-smi --query-gpu=name --format=csv,noheader | head -1)
 export XLA_PYTHON_CLIENT_PREALLOCATE=false
 case "$JOB" in
   sim-vae)
     python -m experiments.train_vae --pack .carry/simds.npz --candidates .carry/sim_candidates.npz \
-      --pixel-size "$(cat .carry/sim_pixel_size.txt)" --tag vae_sim --model "$OUT/vae_sim.msgpack" \
-      --results "$OUT/simvae" --checkpoint /tmp/vae_sim_state.msgpack --fresh --max-minutes "${MAXMIN:-3}" \
+      --pixel-size "$(cat .carry/sim_pixel_size.txt)" --tag vae_sim --model "$res/vae_sim.msgpack" \
+      --results "$res/simvae" --checkpoint /tmp/vae_sim_state.msgpack --fresh --max-minutes "${MAXMIN:-3}" \
       2>&1 | grep -v "it/s\]"
     echo "sim-vae rc ${PIPESTATUS[0]} after $(( $(date +%s) - t0 )) s on $gpu" ;;
   baselines)
@@ -29,7 +33,7 @@ case "$JOB" in
       *H200*) default_s="GG-CNN=330 GR-ConvNet=290 Ours-CNN=100" ;;
       *) default_s="GG-CNN=420 GR-ConvNet=380 Ours-CNN=100" ;;
     esac
-    PACK=.carry/cornell01.npz CANDS=.carry/cornell_candidates.npz OUT="$OUT/sweep" LANES="${LANES:-1}" \
+    PACK=.carry/cornell01.npz CANDS=.carry/cornell_candidates.npz OUT="$res/sweep" LANES="${LANES:-1}" \
       DEADLINE_S=$(( ${LIMIT:-560} - ($(date +%s) - t0) - 15 )) JOB_S="${JOB_S:-$default_s}" JOBS="${JOBS:?method:budgets ...}" \
       EXTRA="--steps GG-CNN=${GG:-10000},GR-ConvNet=${GR:-5000} --patience 1000" bash experiments/baselines_gpu_lanes.sh ;;
   *) echo "JOB=$JOB: expected sim-vae or baselines" >&2; exit 2 ;;

@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from experiments.baselines_sweep import merge_folders
+from experiments.baselines_sweep import STEPS, TINY_STEPS, merge_folders, parse_steps
 
 TEST_SCENES = [[0, 4, 9], [1, 5, 8]]  # (R, T)
 
@@ -55,3 +55,14 @@ def test_merge_refuses_repeated_budgets_and_other_protocols(tmp_path):
     (tmp_path / "d").mkdir()
     with pytest.raises(SystemExit, match=r"no results at \[.*d/baselines_sweep.json"):
         merge_folders([tmp_path / "a", tmp_path / "d"], tmp_path / "out")
+
+
+def test_steps_name_any_network_and_only_typos_fail():
+    # One --steps string serves a queue of GG-CNN and GR-ConvNet jobs, each job one method.
+    text = "GG-CNN=10000,GR-ConvNet=5000"
+    assert parse_steps(text, ["GG-CNN"], tiny=False) == {"GG-CNN": 10000}
+    assert parse_steps(text, ["GR-ConvNet", "Ours-CNN"], tiny=False) == {"GR-ConvNet": 5000, "Ours-CNN": STEPS["Ours-CNN"]}
+    assert parse_steps(None, ["GG-CNN"], tiny=True) == {"GG-CNN": TINY_STEPS}
+    assert parse_steps("300", ["GG-CNN", "Ours-CNN"], tiny=False) == {"GG-CNN": 300, "Ours-CNN": 300}
+    with pytest.raises(SystemExit, match="unknown method 'GG-CCN'"):
+        parse_steps("GG-CCN=100", ["GG-CNN"], tiny=False)
