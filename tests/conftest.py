@@ -13,10 +13,17 @@ from pathlib import Path
 if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} --xla_backend_optimization_level=2".strip()
 
+REPO = Path(__file__).resolve().parents[1]
+# The two workers, the notebook kernels and the CLI subprocesses compile many of the same programs
+# (the committed encoder, GP fits of the same shapes): a compilation cache on disk that they share
+# compiles each once per checkout. Keys hold the program, the flags and the jax version, so a stale
+# entry is never used. With the notebooks' candidate cap it took the suite from 743 s to 625 s here.
+os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", str(REPO / ".cache" / "jax"))
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.2")
+
 import lgps_jax  # noqa: E402, F401  (sets XLA_FLAGS before jax is imported)
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
 SHARED = Path(os.environ.get("LGPS_SHARED", REPO.parent / "shared"))
 CORNELL_ROOT = SHARED / "data" / "cornell"
 MENAGERIE_ROOT = SHARED / "menagerie"
