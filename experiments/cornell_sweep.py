@@ -124,8 +124,8 @@ def plot(summary: dict, test_scenes_shape: tuple[int, int], path: Path):
                         f"{test_scenes_shape[0]} replicates")
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+def main(argv=None, prog: str | None = None):
+    ap = argparse.ArgumentParser(prog=prog, description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--root", default=str(REPO.parent / "shared" / "data" / "cornell"))
     ap.add_argument("--pack", default=None)
     ap.add_argument("--candidates", default=str(REPO / "experiments" / "cache" / "cornell_candidates.npz"))

@@ -4,8 +4,8 @@
     lgps fit labels.jsonl --vae lgps_jax/assets/vae_cornell.msgpack --out model.msgpack
     lgps select scene_r.png scene_d.tiff --model model.msgpack --json
     lgps candidates --scene pcd0100 --out candidates.png
-    lgps sweep -- --replicates 2 --budget-step 20
-    lgps demo ...
+    lgps sweep --replicates 2 --budget-step 20
+    lgps demo --views 21 --out demo_out
 
 Every command reports bad input (missing or corrupt file, wrong image size, NaN depth, unknown scene,
 malformed label store) as ``lgps <command>: error: <message>`` on stderr with exit code 1 (argparse's
@@ -274,14 +274,17 @@ def _draw_candidates(scene, candidates, pick, patches, out: Path) -> None:
 
 
 def cmd_sweep(args) -> int:
+    # The experiments live beside the package in a checkout (an editable install), not in the wheel.
+    repo = str(Path(__file__).resolve().parents[1])
+    if Path(repo, "experiments", "cornell_sweep.py").is_file() and repo not in sys.path:
+        sys.path.insert(0, repo)
     try:
         from experiments import cornell_sweep
     except ImportError as e:
-        print(f"lgps sweep: error: experiments.cornell_sweep is not importable ({e}); run from the repository root",
-              file=sys.stderr)
+        print(f"lgps sweep: error: experiments.cornell_sweep is not importable ({e}); it ships with the "
+              "repository, not the package: install the checkout with `pip install -e .`", file=sys.stderr)
         return 2
-    argv = [a for a in args.sweep_args if a != "--"]
-    payload = cornell_sweep.main(argv)
+    payload = cornell_sweep.main(args.rest, prog="lgps sweep")
     print(json.dumps({k: {b: round(v["mean"], 1) for b, v in per.items()} for k, per in payload.items()
                       if not k.startswith("_")}))
     return 0
@@ -295,7 +298,7 @@ def cmd_demo(args) -> int:
             raise
         print("lgps demo: error: the demo is not installed in this version (lgps_jax.demo is missing)", file=sys.stderr)
         return 2
-    demo.main([a for a in args.demo_args if a != "--"])  # it prints and writes its own results
+    demo.main(args.rest)  # it prints and writes its own results
     return 0
 
 
@@ -359,15 +362,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(run=cmd_candidates)
 
-    p = sub.add_parser("sweep", help="the label-budget sweep (experiments.cornell_sweep)",
-                       description="Run experiments/cornell_sweep.py's main with the arguments after `--` "
-                       "(from the repository root).")
-    p.add_argument("sweep_args", nargs=argparse.REMAINDER, help="arguments for experiments.cornell_sweep")
-    p.set_defaults(run=cmd_sweep)
-
-    p = sub.add_parser("demo", help="the end-to-end demo (lgps_jax.demo)", description="Run lgps_jax.demo.main.")
-    p.add_argument("demo_args", nargs=argparse.REMAINDER, help="arguments for the demo")
-    p.set_defaults(run=cmd_demo)
+    # These two hand every argument, --help included, to the parser of what they run.
+    p = sub.add_parser("sweep", help="the label-budget sweep (experiments.cornell_sweep, from the repository root)",
+                       add_help=False)
+    p.set_defaults(run=cmd_sweep, passthrough=True)
+    p = sub.add_parser("demo", help="the hammer experiment in physics, end to end (lgps_jax.demo)", add_help=False)
+    p.set_defaults(run=cmd_demo, passthrough=True)
     return ap
 
 
@@ -375,7 +375,11 @@ def main(argv: list[str] | None = None) -> int:
     """Runs one ``lgps`` command; returns its exit code (0 success, 1 bad input, 2 usage)."""
     import lgps_jax  # noqa: F401  (XLA flags before jax is imported by any command)
 
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args, rest = parser.parse_known_args(argv)
+    if rest and not getattr(args, "passthrough", False):
+        parser.error(f"unrecognized arguments: {' '.join(rest)}")
+    args.rest = rest[1:] if rest[:1] == ["--"] else rest  # `lgps demo -- --tiny` as well as `lgps demo --tiny`
     try:
         return args.run(args)
     except (DataError, NoObjectError, CheckpointError, LabelStoreError, CommandError, ValueError, OSError) as e:

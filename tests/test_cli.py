@@ -232,7 +232,11 @@ def test_demo_is_dispatched_or_reported(capsys, monkeypatch):
         seen = []
         monkeypatch.setattr(lgps_jax.demo, "main", lambda argv: seen.append(argv) or {})
         assert run(["demo", "--", "--tiny"], capsys)[0] == 0
-        assert seen == [["--tiny"]]
+        assert run(["demo", "--views", 3, "--tiny"], capsys)[0] == 0  # options straight after the command
+        assert seen == [["--tiny"], ["--views", "3", "--tiny"]]
+    with pytest.raises(SystemExit) as e:  # only demo and sweep pass arguments on
+        cli.main(["candidates", "--bogus"])
+    assert e.value.code == 2 and "unrecognized arguments: --bogus" in capsys.readouterr().err
 
 
 def test_console_script_smoke(tmp_path):
