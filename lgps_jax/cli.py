@@ -363,7 +363,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(run=cmd_candidates)
 
     # These two hand every argument, --help included, to the parser of what they run.
-    p = sub.add_parser("sweep", help="the label-budget sweep (experiments.cornell_sweep, from the repository root)",
+    p = sub.add_parser("sweep", help="the label-budget sweep (experiments.cornell_sweep of an editable install)",
                        add_help=False)
     p.set_defaults(run=cmd_sweep, passthrough=True)
     p = sub.add_parser("demo", help="the hammer experiment in physics, end to end (lgps_jax.demo)", add_help=False)
