@@ -30,12 +30,14 @@ from lgps_jax.data import DataError
 from lgps_jax.labels import LabelStoreError
 
 MODEL_KIND = "lgps_model"
+# The checkout an editable install runs from: experiments/ lives here, ../shared beside it.
+REPO = Path(__file__).resolve().parents[1]
 
 
 def default_root() -> Path:
     """Cornell data: ``$LGPS_SHARED/data/cornell``, else ``../shared/data/cornell`` next to the repository."""
     shared = os.environ.get("LGPS_SHARED")
-    return (Path(shared) if shared else Path(__file__).resolve().parents[2] / "shared") / "data" / "cornell"
+    return (Path(shared) if shared else REPO.parent / "shared") / "data" / "cornell"
 
 
 class CommandError(ValueError):
@@ -274,10 +276,9 @@ def _draw_candidates(scene, candidates, pick, patches, out: Path) -> None:
 
 
 def cmd_sweep(args) -> int:
-    # The experiments live beside the package in a checkout (an editable install), not in the wheel.
-    repo = str(Path(__file__).resolve().parents[1])
-    if Path(repo, "experiments", "cornell_sweep.py").is_file() and repo not in sys.path:
-        sys.path.insert(0, repo)
+    # The experiments live beside the package in the checkout, not in the wheel.
+    if (REPO / "experiments" / "cornell_sweep.py").is_file() and str(REPO) not in sys.path:
+        sys.path.insert(0, str(REPO))
     try:
         from experiments import cornell_sweep
     except ImportError as e:
@@ -309,6 +310,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     ap = argparse.ArgumentParser(prog="lgps", description="LGPS: learn a grasping expert's preferences from a "
                                  "handful of labels.", epilog="`lgps COMMAND --help` for each command.")
+    ap.set_defaults(passthrough=False)
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = sub.add_parser("label", help="append a grasp label to a label store (JSON lines)",
@@ -377,7 +379,7 @@ def main(argv: list[str] | None = None) -> int:
 
     parser = build_parser()
     args, rest = parser.parse_known_args(argv)
-    if rest and not getattr(args, "passthrough", False):
+    if rest and not args.passthrough:
         parser.error(f"unrecognized arguments: {' '.join(rest)}")
     args.rest = rest[1:] if rest[:1] == ["--"] else rest  # `lgps demo -- --tiny` as well as `lgps demo --tiny`
     try:
