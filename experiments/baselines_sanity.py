@@ -9,7 +9,8 @@ last ones (no early stopping: the papers pick their best epoch on the test split
 
 ``--bench`` times the three measured design choices, each as a ratio in one process:
 jnp rectangle rendering vs ``cv2.fillPoly``; the sub-pixel transposed convolution vs
-``nnx.ConvTranspose`` vs nearest up-sampling + conv (forward + backward); vmapped runs vs a loop of runs.
+``nnx.ConvTranspose`` vs nearest up-sampling + conv (forward + backward); vmapped runs vs a loop of runs;
+float32 vs bf16 convolutions (``BaselineConfig.compute_dtype``) in that loop.
 
     python experiments/baselines_sanity.py --root /path/to/cornell --steps 20000          # GPU
     python experiments/baselines_sanity.py --pack .carry/cornell01.npz --steps 20000      # GPU, packed scenes
@@ -62,7 +63,8 @@ def machine() -> dict:
 
 
 def configs(args) -> list[BaselineConfig]:
-    common = {"steps": args.steps, "batch": args.batch, "lr": args.lr, "eval_every": args.eval_every}
+    common = {"steps": args.steps, "batch": args.batch, "lr": args.lr, "eval_every": args.eval_every,
+              "compute_dtype": args.compute_dtype}
     if args.tiny:  # a CPU smoke run: small inputs and net, a few steps
         return [
             BaselineConfig.ggcnn(input_size=96, **common) if a == "ggcnn"
@@ -188,9 +190,19 @@ def bench(args, scenes) -> dict:
         single = [jax.tree.map(lambda leaf, r=r: leaf[r], targets) for r in range(runs)]
         t_vmap = _time(lambda: _step_all(config, graphdef, images, targets, stacked, keys)[1])
         t_loop = _time(lambda: [(_step_one(config, graphdef, images, single[r], carries[r], keys[r])[1]) for r in range(runs)])
+        # The same looped step with bf16 convolutions (mixed precision), and how far its loss moves.
+        bf16 = dataclasses.replace(config, compute_dtype="bfloat16")
+        graphdef16 = nnx.split(make_model(bf16, nnx.Rngs(0)), nnx.Param, nnx.BatchStat)[0]
+        step16 = [lambda r=r: _step_one(bf16, graphdef16, images, single[r], carries[r], keys[r])[1] for r in range(runs)]
+        t_bf16 = _time(lambda: [f() for f in step16])
+        loss32 = np.array([float(_step_one(config, graphdef, images, single[r], carries[r], keys[r])[1]) for r in range(runs)])
+        loss16 = np.array([float(f()) for f in step16])
         out[f"runs_{config.arch}"] = {"vmap_s": t_vmap, "loop_s": t_loop, "vmap_over_loop": t_vmap / t_loop, "runs": runs,
-                                      "input_size": config.input_size}
-        print(f"{config.arch} step of {runs} runs: vmap {t_vmap * 1e3:.1f} ms, loop {t_loop * 1e3:.1f} ms (ratio {t_vmap / t_loop:.2f})")
+                                      "input_size": config.input_size, "loop_bf16_s": t_bf16,
+                                      "float32_over_bf16": t_loop / t_bf16,
+                                      "bf16_loss_rel_diff": float(np.max(np.abs(loss16 - loss32) / np.abs(loss32)))}
+        print(f"{config.arch} step of {runs} runs: vmap {t_vmap * 1e3:.1f} ms, loop {t_loop * 1e3:.1f} ms (ratio {t_vmap / t_loop:.2f}), "
+              f"loop bf16 {t_bf16 * 1e3:.1f} ms ({t_loop / t_bf16:.2f}x; loss off by {out[f'runs_{config.arch}']['bf16_loss_rel_diff']:.1e})")
     return out
 
 
@@ -238,6 +250,8 @@ def main(argv=None) -> None:
     parser.add_argument("--lr", type=float, default=1e-3)
     parser.add_argument("--eval-every", type=int, default=500, help="steps between loss reports")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--compute-dtype", choices=["float32", "bfloat16"], default="float32",
+                        help="the convolutions' arithmetic (BaselineConfig.compute_dtype)")
     parser.add_argument("--tiny", action="store_true", help="small inputs and networks: a CPU smoke run")
     parser.add_argument("--bench", action="store_true", help="also time the design choices")
     parser.add_argument("--no-train", action="store_true", help="only --bench")

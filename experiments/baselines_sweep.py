@@ -65,29 +65,49 @@ def parse_budgets(text: str) -> list[int]:
         raise SystemExit(f"--budgets {text!r}: expected comma-separated integers or 'all'") from None
 
 
-def parse_steps(text: str | None, methods, tiny: bool) -> dict[str, int]:
-    """``None`` -> defaults; ``"300"`` -> every method; ``"GR-ConvNet=300,GG-CNN=800"`` -> per method.
+def per_method(flag: str, text: str | None, defaults: dict, convert):
+    """``None`` -> ``defaults``; ``"V"`` -> V for every method; ``"GR-ConvNet=V,GG-CNN=W"`` -> per method.
 
-    A named method this run leaves out is ignored, so one ``--steps`` serves jobs of either network.
+    A named method this run leaves out is ignored, so one flag serves jobs of either network; a
+    name that is no method is an error.
     """
-    steps = {m: TINY_STEPS if tiny else STEPS[m] for m in methods}
+    values = dict(defaults)
     if text is None:
-        return steps
+        return values
     if "=" not in text:
-        return dict.fromkeys(methods, int(text))
+        return dict.fromkeys(values, convert(text))
     for item in text.split(","):
         name, value = item.split("=")
-        if name not in STEPS:
-            raise SystemExit(f"--steps: unknown method {name!r}; expected one of {list(STEPS)}")
-        if name in steps:
-            steps[name] = int(value)
-    return steps
+        if name not in METHODS:
+            raise SystemExit(f"{flag}: unknown method {name!r}; expected one of {list(METHODS)}")
+        if name in values:
+            values[name] = convert(value)
+    return values
 
 
-def make_configs(methods, steps: dict[str, int], tiny: bool, vmap: bool, patience: int | None = None) -> dict:
+def parse_steps(text: str | None, methods, tiny: bool) -> dict[str, int]:
+    """Maximal steps per method from ``--steps`` (:func:`per_method`)."""
+    return per_method("--steps", text, {m: TINY_STEPS if tiny else STEPS[m] for m in methods}, int)
+
+
+def parse_dtypes(text: str | None, methods) -> dict[str, str]:
+    """GG-CNN / GR-ConvNet convolution dtype per method from ``--compute-dtype`` (:func:`per_method`)."""
+
+    def dtype(name: str) -> str:
+        if name not in ("float32", "bfloat16"):
+            raise SystemExit(f"--compute-dtype: got {name!r}; expected float32 or bfloat16")
+        return name
+
+    return per_method("--compute-dtype", text, dict.fromkeys(methods, "float32"), dtype)
+
+
+def make_configs(methods, steps: dict[str, int], tiny: bool, vmap: bool, patience: int | None = None,
+                 dtypes: dict[str, str] | None = None) -> dict:
     """The configuration of every method (tiny networks and inputs for a CPU smoke run); ``patience``
-    overrides the map networks' (validations of 100 steps without progress before a run stops)."""
+    overrides the map networks' (validations of 100 steps without progress before a run stops),
+    ``dtypes`` their convolutions' arithmetic (default float32)."""
     stop = MAP_EARLY_STOP if patience is None else {**MAP_EARLY_STOP, "patience": patience}
+    dtypes = dtypes or {}
     out = {}
     for m in methods:
         common = {"steps": steps[m], "vmap_runs": vmap}
@@ -100,10 +120,11 @@ def make_configs(methods, steps: dict[str, int], tiny: bool, vmap: bool, patienc
             else:
                 out[m] = CNNConfig(**common)
         elif m == "GG-CNN":
-            out[m] = BaselineConfig.ggcnn(**({"input_size": 96} if tiny else stop), **common)
+            out[m] = BaselineConfig.ggcnn(**({"input_size": 96} if tiny else stop), **common,
+                                          compute_dtype=dtypes.get(m, "float32"))
         else:
             out[m] = BaselineConfig.grconvnet(**({"input_size": 96, "channels": 8, "n_residual": 1} if tiny
-                                                 else stop), **common)
+                                                 else stop), **common, compute_dtype=dtypes.get(m, "float32"))
     return out
 
 
@@ -227,6 +248,9 @@ def main(argv=None):
     ap.add_argument("--patience", type=int, default=None,
                     help=f"GG-CNN / GR-ConvNet: validations without progress before a run stops "
                          f"(default {MAP_EARLY_STOP['patience']}, every {MAP_EARLY_STOP['eval_every']} steps)")
+    ap.add_argument("--compute-dtype", default=None,
+                    help="GG-CNN / GR-ConvNet convolutions: float32 (default) or bfloat16, for all or "
+                         "'GR-ConvNet=bfloat16,...' (BaselineConfig.compute_dtype)")
     ap.add_argument("--replicates", type=int, default=None, help="default 5 (1 with --tiny)")
     ap.add_argument("--budgets", default=None, help="default 0,10,20,40,80,160,320,all (0,10 with --tiny)")
     ap.add_argument("--methods", default=",".join(METHODS))
@@ -248,7 +272,8 @@ def main(argv=None):
     budgets = parse_budgets(args.budgets or ("0,10" if args.tiny else "0,10,20,40,80,160,320,all"))
     replicates = args.replicates or (1 if args.tiny else 5)
     steps = parse_steps(args.steps, methods, args.tiny)
-    configs = make_configs(methods, steps, args.tiny, args.vmap == "on", args.patience)
+    configs = make_configs(methods, steps, args.tiny, args.vmap == "on", args.patience,
+                           parse_dtypes(args.compute_dtype, methods))
 
     t0 = time.perf_counter()
     scenes = load_scenes(args.root, args.pack)

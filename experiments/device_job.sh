@@ -7,6 +7,8 @@
 #       the simulation VAE, MAXMIN minutes of epochs -> vae_sim.msgpack, simvae/
 #   JOB=baselines LIMIT=560 JOBS="GG-CNN:all GG-CNN:320" LANES=3 bash experiments/device_job.sh
 #       experiments/baselines_gpu_lanes.sh on JOBS, ending LIMIT s after this script starts -> sweep/
+#       BENCH=1 first times GR-ConvNet's step (float32 vs bf16, ...) -> bench/baselines_bench_gpu.json;
+#       GR_DTYPE=float32|bfloat16 is GR-ConvNet's convolution arithmetic in the sweep (GG-CNN's stays float32).
 #
 # JOB_S (seconds per job of a method, measured on the GPU named; see baselines_gpu_lanes.sh) defaults
 # by the card; GG / GR set the step caps (the sweep's GPU step counts: 10,000 and 5,000).
@@ -29,12 +31,17 @@ case "$JOB" in
       2>&1 | grep -v "it/s\]"
     echo "sim-vae rc ${PIPESTATUS[0]} after $(( $(date +%s) - t0 )) s on $gpu" ;;
   baselines)
+    if [ "${BENCH:-0}" = 1 ]; then
+      python experiments/baselines_sanity.py --pack .carry/cornell01.npz --arch grconvnet --no-train --bench \
+        --out "$res/bench/baselines_bench_gpu.json" 2>&1 | grep -v "^{"
+    fi
     case "$gpu" in
       *H200*) default_s="GG-CNN=330 GR-ConvNet=290 Ours-CNN=100" ;;
       *) default_s="GG-CNN=420 GR-ConvNet=380 Ours-CNN=100" ;;
     esac
     PACK=.carry/cornell01.npz CANDS=.carry/cornell_candidates.npz OUT="$res/sweep" LANES="${LANES:-1}" \
       DEADLINE_S=$(( ${LIMIT:-560} - ($(date +%s) - t0) - 15 )) JOB_S="${JOB_S:-$default_s}" JOBS="${JOBS:?method:budgets ...}" \
-      EXTRA="--steps GG-CNN=${GG:-10000},GR-ConvNet=${GR:-5000} --patience 1000" bash experiments/baselines_gpu_lanes.sh ;;
+      EXTRA="--steps GG-CNN=${GG:-10000},GR-ConvNet=${GR:-5000} --patience 1000 --compute-dtype GR-ConvNet=${GR_DTYPE:-float32}" \
+      bash experiments/baselines_gpu_lanes.sh ;;
   *) echo "JOB=$JOB: expected sim-vae or baselines" >&2; exit 2 ;;
 esac

@@ -93,7 +93,8 @@ def build_problem(scenes, candidates, cand_codes, label_codes, budgets, n_replic
         in_pool = np.nonzero(np.isin(pool_all.scene_index, split.pool_indices))[0]
         sizes_r = [len(in_pool) if b == ALL else int(b) for b in budgets]
         positive_sizes = [b for b in sizes_r if b > 0]
-        sets = draw_label_sets(len(in_pool), positive_sizes, 1, seed + 1000 + r)
+        # A sweep of budget 0 alone draws nothing (each budget's draw is the same with or without it).
+        sets = draw_label_sets(len(in_pool), positive_sizes, 1, seed + 1000 + r) if positive_sizes else None
         idx = np.zeros((len(budgets), len(in_pool)), int)
         mask = np.zeros((len(budgets), len(in_pool)), bool)
         j = 0

@@ -33,6 +33,20 @@ def test_network_maps_have_input_size(config, channels):
     assert float(jnp.abs(out[0] - out[1]).max()) > 1e-4
 
 
+@pytest.mark.parametrize("config, channels", [(GGCNN, 1), (GRCONV, 4)], ids=["ggcnn", "grconvnet"])
+def test_bf16_convolutions_keep_float32_weights_and_maps_near_float32(config, channels):
+    # Same initial weights (same Rngs): only the convolutions' arithmetic differs.
+    full = make_model(config, nnx.Rngs(0))
+    half = make_model(BaselineConfig(**{**config.__dict__, "compute_dtype": "bfloat16"}), nnx.Rngs(0))
+    assert {leaf.dtype for leaf in jax.tree.leaves(nnx.state(half, nnx.Param))} == {jnp.dtype(jnp.float32)}
+    x = jax.random.normal(jax.random.key(1), (2, config.input_size, config.input_size, channels))
+    out_full, out_half = full(x), half(x)
+    assert out_half.dtype == jnp.float32
+    scale = float(jnp.abs(out_full).max())
+    # bf16 keeps 8 bits of mantissa (relative step 2^-8 = 0.4 %); a few layers compound it.
+    assert 0 < float(jnp.abs(out_half - out_full).max()) < 0.05 * scale
+
+
 @pytest.mark.parametrize("kernel, stride", [(3, 2), (5, 2), (9, 3), (4, 2), (4, 3), (2, 2), (9, 1)])
 def test_subpixel_transposed_convolution_equals_flax_conv_transpose(kernel, stride):
     ours = ConvTranspose(3, 5, kernel, stride, rngs=nnx.Rngs(0))
@@ -60,7 +74,8 @@ def test_paper_sized_networks_have_the_papers_weight_counts():
 @pytest.mark.parametrize(
     "overrides, word",
     [({"arch": "ggcnn", "input_size": 224}, "multiple of 12"), ({"input_size": 30}, "multiple of 4"),
-     ({"arch": "resnet"}, "arch"), ({"zoom_range": (0.5, 1.5)}, "zoom_range"), ({"steps": 0}, "steps")],
+     ({"arch": "resnet"}, "arch"), ({"zoom_range": (0.5, 1.5)}, "zoom_range"), ({"steps": 0}, "steps"),
+     ({"compute_dtype": "float16"}, "compute_dtype")],
 )
 def test_config_rejects_bad_values(overrides, word):
     with pytest.raises(ValueError, match=word):

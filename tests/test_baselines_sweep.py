@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from experiments.baselines_sweep import STEPS, TINY_STEPS, merge_folders, parse_steps
+from experiments.baselines_sweep import STEPS, TINY_STEPS, merge_folders, parse_dtypes, parse_steps
 
 TEST_SCENES = [[0, 4, 9], [1, 5, 8]]  # (R, T)
 
@@ -66,3 +66,6 @@ def test_steps_name_any_network_and_only_typos_fail():
     assert parse_steps("300", ["GG-CNN", "Ours-CNN"], tiny=False) == {"GG-CNN": 300, "Ours-CNN": 300}
     with pytest.raises(SystemExit, match="unknown method 'GG-CCN'"):
         parse_steps("GG-CCN=100", ["GG-CNN"], tiny=False)
+    assert parse_dtypes("GR-ConvNet=bfloat16", ["GG-CNN", "GR-ConvNet"]) == {"GG-CNN": "float32", "GR-ConvNet": "bfloat16"}
+    with pytest.raises(SystemExit, match="expected float32 or bfloat16"):
+        parse_dtypes("GR-ConvNet=fp16", ["GR-ConvNet"])

@@ -56,6 +56,16 @@ def test_problem_layout(problem):
     assert p.budget_size[:3].tolist() == [[0, 0], [5, 5], [10, 10]]
 
 
+def test_a_sweep_of_budget_zero_alone_has_no_labels_and_the_same_splits(problem, cornell_root):
+    scenes, p = problem
+    candidates = [p.cand_poses[i][p.cand_mask[i]] for i in range(len(scenes))]
+    pool = label_pool(scenes, np.arange(len(scenes)))
+    zero = build_problem(scenes, candidates, [_features(c) for c in candidates], _features(pool.grasps), [0],
+                         n_replicates=2, seed=0)
+    assert zero.budget_size.tolist() == [[0, 0]] and not zero.label_mask.any()
+    np.testing.assert_array_equal(zero.test_scenes, p.test_scenes)
+
+
 @pytest.mark.parametrize("make", [lambda: lgps_method(CONFIG), lambda: logreg_method(gp_config=CONFIG), lambda: random_method(CONFIG)])
 def test_vmapped_sweep_equals_python_loop(problem, make):
     _, p = problem

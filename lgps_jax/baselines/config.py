@@ -38,6 +38,9 @@ class BaselineConfig:
       q_sigma, angle_sigma, width_sigma: Gaussian filters applied to the output maps before
         decoding (2, 2, 1 pixels in both papers' ``post_process_output``).
       fallback_width: opening (pixels) of the grasp returned when there is nothing to learn from.
+      compute_dtype: the convolutions' arithmetic: ``"float32"`` or ``"bfloat16"`` (mixed precision:
+        weights, batch norm, loss and Adam stay float32; only the convolutions' inputs and kernels
+        are cast, where the H100's tensor cores run bf16 at twice the TF32 rate).
       vmap_runs: train / evaluate the runs of one call vmapped (True) or one after the other
         (False, the default: XLA makes a vmap over weights grouped convolutions, measured slower
         on the 2-core CPU, 2.9-6.6x, and on an H100, 2.3-6.7x; ``baselines_sanity.py --bench``).
@@ -60,6 +63,7 @@ class BaselineConfig:
     angle_sigma: float = 2.0
     width_sigma: float = 1.0
     fallback_width: float = 60.0
+    compute_dtype: Literal["float32", "bfloat16"] = "float32"
     vmap_runs: bool = False
 
     def __post_init__(self):
@@ -76,6 +80,10 @@ class BaselineConfig:
         for name in ("channels", "steps", "batch", "eval_every", "patience", "n_folds"):
             if getattr(self, name) < 1:
                 raise ValueError(f"BaselineConfig.{name}: got {getattr(self, name)}; expected >= 1")
+        if self.compute_dtype not in ("float32", "bfloat16"):
+            raise ValueError(
+                f"BaselineConfig.compute_dtype: got {self.compute_dtype!r}; expected 'float32' or 'bfloat16'"
+            )
         low, high = self.zoom_range
         if not 0 < low <= high <= 1:
             raise ValueError(f"BaselineConfig.zoom_range: got {self.zoom_range}; expected 0 < low <= high <= 1")

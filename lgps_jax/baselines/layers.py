@@ -60,10 +60,13 @@ def _phase_taps(kernel: int, stride: int):
 class ConvTranspose(nnx.Module):
     """Stride-``s`` 'SAME' transposed convolution ``(N, H, W, in)`` -> ``(N, s H, s W, out)``."""
 
-    def __init__(self, in_features: int, out_features: int, kernel: int, stride: int, *, rngs: nnx.Rngs):
+    def __init__(self, in_features: int, out_features: int, kernel: int, stride: int, *, dtype=None,
+                 rngs: nnx.Rngs):
         self.kernel = nnx.Param(INIT(rngs.params(), (kernel, kernel, in_features, out_features)))
         self.bias = nnx.Param(jnp.zeros((out_features,)))
         self.stride = stride
+        # The arithmetic's dtype, as nnx.Conv's ``dtype`` (None: the input's); weights stay float32.
+        self.dtype = dtype
 
     def __call__(self, x):
         s, (n, h, w, _) = self.stride, x.shape
@@ -77,6 +80,8 @@ class ConvTranspose(nnx.Module):
         sub = jnp.where(mask[..., None, None], kernel[rows, cols], 0.0)
         sub = jnp.moveaxis(sub, (2, 3), (3, 4)).reshape(*sub.shape[:2], kernel.shape[2], s * s * out)
         pad = ((low, high), (low, high))
-        y = jax.lax.conv_general_dilated(x, sub, (1, 1), pad, dimension_numbers=("NHWC", "HWIO", "NHWC"))
+        dtype = self.dtype or x.dtype
+        y = jax.lax.conv_general_dilated(x.astype(dtype), sub.astype(dtype), (1, 1), pad,
+                                         dimension_numbers=("NHWC", "HWIO", "NHWC"))
         y = y.reshape(n, h, w, s, s, out).transpose(0, 1, 3, 2, 4, 5).reshape(n, h * s, w * s, out)
-        return y + self.bias[...]
+        return y + self.bias[...].astype(dtype)

@@ -67,9 +67,10 @@ class TrainedBaselines:
 
 def make_model(config: BaselineConfig, rngs: nnx.Rngs) -> nnx.Module:
     """The network ``config.arch`` names, freshly initialised."""
+    dtype = jnp.dtype(config.compute_dtype)
     if config.arch == "ggcnn":
-        return GGCNN(config.in_channels, rngs=rngs)
-    return GRConvNet(config.in_channels, config.channels, config.n_residual, rngs=rngs)
+        return GGCNN(config.in_channels, dtype=dtype, rngs=rngs)
+    return GRConvNet(config.in_channels, config.channels, config.n_residual, dtype=dtype, rngs=rngs)
 
 
 def apply(graphdef, params, stats, inputs, train: bool):
