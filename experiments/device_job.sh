@@ -4,7 +4,8 @@
 # so a sweep of several jobs comes back as one archive: `tar xzf results.tar.gz`).
 #
 #   JOB=sim-vae MAXMIN=3 bash experiments/device_job.sh
-#       the simulation VAE, MAXMIN minutes of epochs -> vae_sim.msgpack, simvae/
+#       the simulation VAE, MAXMIN minutes of epochs -> vae_sim.msgpack, simvae/ (VAE_ARGS: more
+#       train_vae.py flags, e.g. "--clip-norm 10000")
 #   JOB=baselines LIMIT=560 JOBS="GG-CNN:all GG-CNN:320" LANES=3 bash experiments/device_job.sh
 #       experiments/baselines_gpu_lanes.sh on JOBS, ending LIMIT s after this script starts -> sweep/
 #       BENCH=1 first times GR-ConvNet's step (float32 vs bf16, ...) -> bench/baselines_bench_gpu.json;
@@ -27,7 +28,7 @@ case "$JOB" in
   sim-vae)
     python -m experiments.train_vae --pack .carry/simds.npz --candidates .carry/sim_candidates.npz \
       --pixel-size "$(cat .carry/sim_pixel_size.txt)" --tag vae_sim --model "$res/vae_sim.msgpack" \
-      --results "$res/simvae" --checkpoint /tmp/vae_sim_state.msgpack --fresh --max-minutes "${MAXMIN:-3}" \
+      --results "$res/simvae" --checkpoint /tmp/vae_sim_state.msgpack --fresh --max-minutes "${MAXMIN:-3}" ${VAE_ARGS:-} \
       2>&1 | grep -v "it/s\]"
     echo "sim-vae rc ${PIPESTATUS[0]} after $(( $(date +%s) - t0 )) s on $gpu" ;;
   baselines)

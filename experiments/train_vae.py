@@ -70,6 +70,8 @@ def main(argv=None):
     ap.add_argument("--epochs", type=int, default=TrainConfig.max_epochs)
     ap.add_argument("--max-minutes", type=float, default=float("inf"), help="no new epoch after this")
     ap.add_argument("--beta", type=float, default=VAEConfig.beta)
+    ap.add_argument("--lr", type=float, default=TrainConfig.learning_rate, help="Adam's learning rate")
+    ap.add_argument("--clip-norm", type=float, default=None, help="clip each gradient to this global norm")
     ap.add_argument("--fresh", action="store_true", help="ignore an existing training checkpoint")
     ap.add_argument("--tiny", action="store_true", help="small model, 3 scenes, 1 epoch (smoke test)")
     ap.add_argument("--pixel-size", type=float, default=None,
@@ -81,7 +83,8 @@ def main(argv=None):
     args = ap.parse_args(argv)
 
     scenes = load_scenes(args.root, args.pack)
-    vae_config, train_config = VAEConfig(beta=args.beta), TrainConfig(max_epochs=args.epochs, max_seconds=60 * args.max_minutes)
+    vae_config, train_config = VAEConfig(beta=args.beta), TrainConfig(max_epochs=args.epochs, max_seconds=60 * args.max_minutes,
+                                                              learning_rate=args.lr, clip_norm=args.clip_norm)
     patch_config = PatchConfig()
     if args.cpu_size:
         vae_config = VAEConfig(patch_size=64, widths=(16, 32, 64, 128), hidden=128, beta=args.beta)

@@ -38,10 +38,16 @@ MODEL_KIND = "lgps_jax.vae"
 
 @dataclasses.dataclass(frozen=True)
 class TrainConfig:
-    """How the VAE is trained (the paper: Adam 1e-3, batch 64, 70/30 split)."""
+    """How the VAE is trained (the paper: Adam 1e-3, batch 64, 70/30 split).
+
+    ``clip_norm``: when set, each step's gradient is first scaled down to at most this global norm
+    (``optax.clip_by_global_norm``): one outlier batch then cannot throw the weights off (the first
+    GPU run of the simulation VAE blew up at epoch 9, training loss 1.7e25). None: plain Adam.
+    """
 
     batch_size: int = 64
     learning_rate: float = 1e-3
+    clip_norm: float | None = None
     max_epochs: int = 40
     patience: int = 5
     max_seconds: float = float("inf")
@@ -159,6 +165,8 @@ def train_vae(
         )
     graphdef, params = init_vae(vae_config, train_config.seed)
     optimizer = optax.adam(train_config.learning_rate)
+    if train_config.clip_norm is not None:
+        optimizer = optax.chain(optax.clip_by_global_norm(train_config.clip_norm), optimizer)
     opt_state = optimizer.init(params)
     state = {"params": params, "opt_state": opt_state, "best_params": params}
     history = {"epoch": [], "train_loss": [], "val_loss": [], "val_recon": [], "val_kl": [], "seconds": []}

@@ -75,6 +75,20 @@ def test_training_decreases_validation_loss_and_resumes(tmp_path):
     assert resumed["epoch"] == [0, 1, 2]  # nothing left to do: the saved history comes back
 
 
+def test_gradient_clipping_is_a_no_op_above_the_norm_and_still_trains_below_it():
+    images, cands = _data()
+    plain = TrainConfig(batch_size=16, max_epochs=2, min_train_patches=320, patience=10)
+    params, _ = train_vae(images, cands, TINY, plain, TINY_PATCH, progress=False)
+    loose, _ = train_vae(images, cands, TINY, TrainConfig(**{**plain.__dict__, "clip_norm": 1e12}), TINY_PATCH,
+                         progress=False)
+    for a, b in zip(jax.tree.leaves(params), jax.tree.leaves(loose)):
+        np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6)
+    # Clipped far below the gradients' norm, every step is rescaled: Adam still descends.
+    _, tight = train_vae(images, cands, TINY, TrainConfig(**{**plain.__dict__, "clip_norm": 1.0}), TINY_PATCH,
+                         progress=False)
+    assert tight["val_loss"][-1] < tight["val_loss"][0]
+
+
 def test_model_round_trip_and_bad_files(tmp_path):
     _, params = init_vae(TINY)
     path = tmp_path / "vae.msgpack"
