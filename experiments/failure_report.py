@@ -1,0 +1,95 @@
+"""Why do the sweep's wrong choices miss? Opening versus placement, from the scored predictions.
+
+For every wrong prediction of a predictions file (``cornell_predictions.jsonl`` or the every-budget
+``cornell_full_predictions.jsonl.gz``), against the raw Cornell positives of its scene:
+  * opening-fixable: would the metric accept it with the opening of one of the scene's positives
+    (that positive's own width, compared with that positive alone)? These misses are the opening
+    regressor's; the others are placement or angle, the selector's;
+  * the distance (px) from its centre to the nearest positive's and the angle (degrees) to that one.
+Writes ``experiments/results/failure_report.json``.
+
+    python -m experiments.failure_report [--predictions experiments/results/cornell_predictions.jsonl]
+"""
+
+from __future__ import annotations
+
+import argparse
+import gzip
+import json
+from collections import defaultdict
+from pathlib import Path
+
+import lgps_jax  # noqa: F401  (XLA flags before jax)
+import numpy as np
+
+from experiments._common import REPO, load_scenes
+from lgps_jax.metrics import angle_difference, rectangle_match
+
+
+def opening_fixable(pred: np.ndarray, positives: np.ndarray) -> bool:
+    """Whether grasp ``pred (5,)`` matches one of ``positives (K, 5)`` once given that positive's opening."""
+    trial = np.repeat(pred[None].astype(np.float32), len(positives), 0)
+    trial[:, 3] = positives[:, 3]
+    # Each trial against its own positive only: the diagonal of the (K, K) match.
+    return bool(any(np.asarray(rectangle_match(trial[i], positives[i : i + 1])) for i in range(len(positives))))
+
+
+def miss_geometry(pred: np.ndarray, positives: np.ndarray) -> tuple[float, float]:
+    """Distance (px) from ``pred (5,)``'s centre to the nearest positive's, and the angle (degrees) to it."""
+    d = np.hypot(positives[:, 0] - pred[0], positives[:, 1] - pred[1])
+    i = int(np.argmin(d))
+    return float(d[i]), float(np.degrees(angle_difference(pred[2], positives[i, 2])))
+
+
+def read_rows(path: Path) -> list[dict]:
+    opener = gzip.open if path.suffix == ".gz" else open
+    with opener(path, "rt") as f:
+        return [json.loads(line) for line in f if line.strip()]
+
+
+def report(rows: list[dict], positives: dict[str, np.ndarray]) -> dict:
+    """``{method: {budget: {"n", "wrong", "opening_fixable", "distance_px_median", "angle_deg_median"}}}``."""
+    cells = defaultdict(list)
+    for r in rows:
+        cells[(r["method"], r["budget"])].append(r)
+    out: dict = defaultdict(dict)
+    for (method, budget), rr in cells.items():
+        wrong = [r for r in rr if not r["correct"]]
+        fixable, dist, ang = 0, [], []
+        for r in wrong:
+            pred = np.array([r["x"], r["y"], r["theta"], r["width"], r["height"]], np.float32)
+            pos = positives[r["scene"]].astype(np.float32)
+            fixable += opening_fixable(pred, pos)
+            d, a = miss_geometry(pred, pos)
+            dist.append(d), ang.append(a)
+        out[method][budget] = {
+            "n": len(rr), "wrong": len(wrong), "opening_fixable": fixable,
+            "distance_px_median": float(np.median(dist)) if dist else None,
+            "angle_deg_median": float(np.median(ang)) if ang else None,
+        }
+    return dict(out)
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--predictions", type=Path, default=REPO / "experiments" / "results" / "cornell_predictions.jsonl")
+    ap.add_argument("--root", default=str(REPO.parent / "shared" / "data" / "cornell"))
+    ap.add_argument("--methods", default="LGPS")
+    ap.add_argument("--out", type=Path, default=REPO / "experiments" / "results" / "failure_report.json")
+    args = ap.parse_args(argv)
+    methods = set(args.methods.split(","))
+    rows = [r for r in read_rows(args.predictions) if r["method"] in methods]
+    positives = {s.scene_id: s.positives for s in load_scenes(args.root)}
+    result = report(rows, positives)
+    for method, budgets in result.items():
+        for budget, c in budgets.items():
+            print(f"{method:6s} {budget:>4s}: {c['wrong']:3d} wrong of {c['n']}, {c['opening_fixable']} fixed by a "
+                  f"positive's opening; nearest positive {c['distance_px_median'] or 0:.1f} px, {c['angle_deg_median'] or 0:.1f} deg "
+                  f"(median)")
+    args.out.write_text(json.dumps({"predictions": str(args.predictions.relative_to(REPO) if args.predictions.is_relative_to(REPO)
+                                                       else args.predictions), "cells": result}, indent=1))
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
