@@ -20,6 +20,7 @@ from collections import defaultdict
 from pathlib import Path
 
 import lgps_jax  # noqa: F401  (XLA flags before jax)
+import jax
 import numpy as np
 
 from experiments._common import REPO, load_scenes
@@ -30,8 +31,8 @@ def opening_fixable(pred: np.ndarray, positives: np.ndarray) -> bool:
     """Whether grasp ``pred (5,)`` matches one of ``positives (K, 5)`` once given that positive's opening."""
     trial = np.repeat(pred[None].astype(np.float32), len(positives), 0)
     trial[:, 3] = positives[:, 3]
-    # Each trial against its own positive only: the diagonal of the (K, K) match.
-    return bool(any(np.asarray(rectangle_match(trial[i], positives[i : i + 1])) for i in range(len(positives))))
+    # Each trial against its own positive only (not against the others, whose openings differ).
+    return bool(jax.vmap(lambda t, p: rectangle_match(t, p[None]))(trial, positives.astype(np.float32)).any())
 
 
 def miss_geometry(pred: np.ndarray, positives: np.ndarray) -> tuple[float, float]:
