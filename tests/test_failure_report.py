@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from experiments.failure_report import miss_geometry, opening_fixable, report
+from experiments.failure_report import OPENING_SCALES, accuracy_by_opening_scale, miss_geometry, opening_fixable, report
 
 POSITIVE = np.array([[320.0, 240.0, 0.0, 40.0, 20.0]], np.float32)
 
@@ -30,3 +30,15 @@ def test_report_counts_only_wrong_rows_per_cell():
     cell = report(rows, {"a": POSITIVE})["LGPS"]["10"]
     assert (cell["n"], cell["wrong"], cell["opening_fixable"]) == (3, 2, 1)
     assert cell["distance_px_median"] == 40.0
+
+
+def test_opening_scale_sweep_rescores_every_prediction_against_its_own_scene():
+    # 100 x 38 on a 40 x 20 label: IoU 800 / 3800 = 0.21, a miss; scaled by 0.8, 800 / 3040 = 0.26, a hit.
+    # 40 x 38 on it: IoU 0.53, a hit at every scale. A third scene with no positive never matches.
+    preds = np.array([[320.0, 240.0, 0.0, 100.0, 38.0], [320.0, 240.0, 0.0, 40.0, 38.0],
+                      [320.0, 240.0, 0.0, 40.0, 38.0]], np.float32)
+    acc = accuracy_by_opening_scale(preds, [POSITIVE, POSITIVE, POSITIVE[:0]])
+    expected = {0.8: 200 / 3, 0.9: 100 / 3, 1.0: 100 / 3, 1.1: 100 / 3, 1.2: 100 / 3}
+    np.testing.assert_allclose(acc, [expected[s] for s in OPENING_SCALES], atol=1e-4)
+    cell = report([_row("a", 320.0, 0.0, 100.0, False), _row("a", 320.0, 0.0, 40.0, True)], {"a": POSITIVE})["LGPS"]["10"]
+    assert cell["accuracy_by_opening_scale"] == {"0.8": 100.0, "0.9": 50.0, "1.0": 50.0, "1.1": 50.0, "1.2": 50.0}
