@@ -9,7 +9,8 @@
 #   JOB=baselines LIMIT=560 JOBS="GG-CNN:all GG-CNN:320" LANES=3 bash experiments/device_job.sh
 #       experiments/baselines_gpu_lanes.sh on JOBS, ending LIMIT s after this script starts -> sweep/
 #       BENCH=1 first times GR-ConvNet's step (float32 vs bf16, ...) -> bench/baselines_bench_gpu.json;
-#       GR_DTYPE=float32|bfloat16 is GR-ConvNet's convolution arithmetic in the sweep (GG-CNN's stays float32).
+#       GR_DTYPE=float32|bfloat16 is GR-ConvNet's convolution arithmetic in the sweep (GG-CNN's stays float32);
+#       GR_DTYPE=auto (with BENCH=1) takes bfloat16 where the bench just timed its step >= 1.2x faster.
 #
 # JOB_S (seconds per job of a method, measured on the GPU named; see baselines_gpu_lanes.sh) defaults
 # by the card; GG / GR set the step caps (the sweep's GPU step counts: 10,000 and 5,000).
@@ -35,6 +36,11 @@ case "$JOB" in
     if [ "${BENCH:-0}" = 1 ]; then
       python experiments/baselines_sanity.py --pack .carry/cornell01.npz --arch grconvnet --no-train --bench \
         --out "$res/bench/baselines_bench_gpu.json" 2>&1 | grep -v "^{"
+    fi
+    if [ "${GR_DTYPE:-float32}" = auto ]; then
+      GR_DTYPE=$(python -c "import json, sys; r = json.load(open(sys.argv[1]))['bench']['runs_grconvnet']['float32_over_bf16']
+print('bfloat16' if r >= 1.2 else 'float32')" "$res/bench/baselines_bench_gpu.json") || GR_DTYPE=float32
+      echo "GR_DTYPE=auto: $GR_DTYPE"
     fi
     case "$gpu" in
       *H200*) default_s="GG-CNN=330 GR-ConvNet=290 Ours-CNN=100" ;;
