@@ -29,6 +29,7 @@ import numpy as np
 
 from experiments._common import REPO, load_scenes
 from lgps_jax.metrics import angle_difference, rectangle_match
+from lgps_jax.sweep import pad_rows
 
 
 def opening_fixable(pred: np.ndarray, positives: np.ndarray) -> bool:
@@ -45,11 +46,7 @@ OPENING_SCALES = (0.8, 0.9, 1.0, 1.1, 1.2)
 def accuracy_by_opening_scale(preds: np.ndarray, positives: list[np.ndarray], scales=OPENING_SCALES) -> np.ndarray:
     """% of ``preds (N, 5)`` that match their own scene's ``positives[i] (K_i, 5)`` with every opening
     scaled by each of ``scales (S,)``: ``(S,)``."""
-    k = max(len(p) for p in positives)
-    labels = np.zeros((len(preds), k, 5), np.float32)
-    mask = np.zeros((len(preds), k), bool)
-    for i, p in enumerate(positives):
-        labels[i, : len(p)], mask[i, : len(p)] = p, True
+    labels, mask = pad_rows(positives, 5, np.float32)
     trials = np.repeat(np.asarray(preds, np.float32)[:, None], len(scales), 1)  # (N, S, 5)
     trials[..., 3] *= np.asarray(scales, np.float32)
     hits = jax.vmap(rectangle_match)(jnp.asarray(trials), jnp.asarray(labels), jnp.asarray(mask))  # (N, S)

@@ -63,7 +63,9 @@ class SweepProblem:
     positives_mask: np.ndarray
 
 
-def _pad(arrays: list[np.ndarray], width: int, dtype) -> tuple[np.ndarray, np.ndarray]:
+def pad_rows(arrays: list[np.ndarray], width: int, dtype) -> tuple[np.ndarray, np.ndarray]:
+    """Stacks ``arrays[i] (K_i, width)`` into ``(len(arrays), max(1, max K_i), width)`` zeros-padded rows
+    and their mask of the same leading shape (True for real rows)."""
     rows = max(1, max(len(a) for a in arrays))
     out = np.zeros((len(arrays), rows, width), dtype)
     mask = np.zeros((len(arrays), rows), bool)
@@ -109,9 +111,9 @@ def build_problem(scenes, candidates, cand_codes, label_codes, budgets, n_replic
     label_mask = np.zeros((len(budgets), n_replicates, n_max), bool)
     for r, (d, m) in enumerate(zip(draws, masks)):
         label_index[:, r, : d.shape[1]], label_mask[:, r, : m.shape[1]] = d, m
-    codes, cmask = _pad(cand_codes, label_codes.shape[1], np.float32)
-    poses, _ = _pad(candidates, 3, np.float32)
-    positives, pmask = _pad([s.positives for s in scenes], 5, np.float32)
+    codes, cmask = pad_rows(cand_codes, label_codes.shape[1], np.float32)
+    poses, _ = pad_rows(candidates, 3, np.float32)
+    positives, pmask = pad_rows([s.positives for s in scenes], 5, np.float32)
     return SweepProblem(
         budgets=budgets, label_codes=np.asarray(label_codes, np.float32),
         label_y=pool_all.is_positive.astype(np.float32), label_openings=pool_all.grasps[:, 3].astype(np.float32),
