@@ -83,7 +83,7 @@ def report(rows: list[dict], positives: dict[str, np.ndarray]) -> dict:
             d, a = miss_geometry(pred, pos)
             dist.append(d), ang.append(a)
         preds = np.array([[r["x"], r["y"], r["theta"], r["width"], r["height"]] for r in rr], np.float32)
-        by_scale = accuracy_by_opening_scale(preds, [positives[r["scene"]].astype(np.float32) for r in rr])
+        by_scale = accuracy_by_opening_scale(preds, [positives[r["scene"]] for r in rr])
         out[method][budget] = {
             "n": len(rr), "wrong": len(wrong), "opening_fixable": fixable,
             "distance_px_median": float(np.median(dist)) if dist else None,
