@@ -1,0 +1,82 @@
+"""Paired comparison of two sweeps' predictions: which test-scene choices one gets right and the other wrong.
+
+    python -m experiments.compare_predictions A_predictions.jsonl.gz B_predictions.jsonl[.gz] [--methods LGPS]
+
+Two sweeps on the same problem (same splits, label draws and fit keys) differ only where the change
+between them acts, so per-budget means hide most of the signal in replicate noise while the pairs
+do not: each (method, budget, replicate, test scene) is one trial, "gained" where B is right and A
+wrong, "lost" the other way round, and an exact two-sided sign test (binomial, p = 1/2) on the
+discordant pairs says how likely that split is by chance. Prints one line per method and writes
+``--out`` (JSON: per method the totals and the per-budget counts).
+"""
+
+from __future__ import annotations
+
+import argparse
+import gzip
+import json
+from collections import defaultdict
+from pathlib import Path
+
+from scipy.stats import binomtest
+
+
+def read_predictions(path: Path) -> dict[tuple, bool]:
+    """``{(method, budget, replicate, scene): correct}`` of a ``*_predictions.jsonl`` (or ``.gz``) file."""
+    opener = gzip.open if path.suffix == ".gz" else open
+    out = {}
+    with opener(path, "rt") as f:
+        for number, line in enumerate(f, 1):
+            try:
+                row = json.loads(line)
+                key = (row["method"], str(row["budget"]), int(row["replicate"]), row["scene"])
+                out[key] = bool(row["correct"])
+            except (json.JSONDecodeError, KeyError, TypeError, ValueError) as e:
+                raise ValueError(f"{path}:{number}: not a prediction row ({e}); expected the JSON lines "
+                                 "that experiments/cornell_sweep.py writes") from e
+    return out
+
+
+def paired_counts(a: dict[tuple, bool], b: dict[tuple, bool], methods: list[str]) -> dict:
+    """Per method: trials, gained (b right, a wrong), lost, the sign test's p, and the same per budget.
+
+    Raises ``ValueError`` when the two runs do not hold the same trials of a method.
+    """
+    result = {}
+    for method in methods:
+        keys_a = {k for k in a if k[0] == method}
+        keys_b = {k for k in b if k[0] == method}
+        if not keys_a or keys_a != keys_b:
+            raise ValueError(f"method {method}: {len(keys_a)} trials in A and {len(keys_b)} in B, "
+                             f"{len(keys_a ^ keys_b)} in one only; expected the same sweep run twice")
+        per_budget = defaultdict(lambda: {"gained": 0, "lost": 0, "trials": 0})
+        for key in sorted(keys_a):
+            cell = per_budget[key[1]]
+            cell["trials"] += 1
+            cell["gained"] += b[key] and not a[key]
+            cell["lost"] += a[key] and not b[key]
+        gained = sum(c["gained"] for c in per_budget.values())
+        lost = sum(c["lost"] for c in per_budget.values())
+        p = binomtest(gained, gained + lost, 0.5).pvalue if gained + lost else 1.0
+        result[method] = {"trials": len(keys_a), "gained": gained, "lost": lost, "sign_test_p": p,
+                          "per_budget": dict(per_budget)}
+    return result
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("a", type=Path, help="the reference run's predictions")
+    ap.add_argument("b", type=Path, help="the changed run's predictions")
+    ap.add_argument("--methods", default="LGPS", help="comma-separated")
+    ap.add_argument("--out", type=Path, default=None, help="JSON of the counts")
+    args = ap.parse_args(argv)
+    counts = paired_counts(read_predictions(args.a), read_predictions(args.b), args.methods.split(","))
+    for method, c in counts.items():
+        print(f"{method}: {c['trials']} paired choices, B right where A wrong {c['gained']}, "
+              f"A right where B wrong {c['lost']}, sign test p = {c['sign_test_p']:.2g}")
+    if args.out:
+        args.out.write_text(json.dumps({"a": str(args.a), "b": str(args.b), "methods": counts}, indent=1))
+
+
+if __name__ == "__main__":
+    main()

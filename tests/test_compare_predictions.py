@@ -1,0 +1,43 @@
+"""The paired comparison of two sweeps' predictions: discordant pairs, the sign test and bad input."""
+
+from __future__ import annotations
+
+import gzip
+import json
+
+import pytest
+
+from experiments.compare_predictions import paired_counts, read_predictions
+
+
+def _rows(correct: list[bool], budget: str = "10") -> dict:
+    return {("LGPS", budget, 0, f"s{i}"): c for i, c in enumerate(correct)}
+
+
+def test_counts_the_discordant_pairs_per_budget_and_tests_their_split():
+    a = {**_rows([True, False, False, True, False]), **_rows([False] * 9, "all")}
+    b = {**_rows([True, True, False, False, True]), **_rows([True] * 9, "all")}
+    c = paired_counts(a, b, ["LGPS"])["LGPS"]
+    assert (c["trials"], c["gained"], c["lost"]) == (14, 11, 1)
+    assert c["per_budget"]["10"] == {"gained": 2, "lost": 1, "trials": 5}
+    assert c["per_budget"]["all"] == {"gained": 9, "lost": 0, "trials": 9}
+    # Two-sided exact binomial: P(X <= 1 or X >= 11), X ~ B(12, 1/2) = 2 * 13 / 4096.
+    assert c["sign_test_p"] == pytest.approx(26 / 4096)
+    assert paired_counts(a, a, ["LGPS"])["LGPS"]["sign_test_p"] == 1.0
+
+
+def test_different_sweeps_are_refused():
+    with pytest.raises(ValueError, match="method LGPS: 5 trials in A and 4 in B"):
+        paired_counts(_rows([True] * 5), _rows([True] * 4), ["LGPS"])
+
+
+def test_reads_gzip_and_names_the_bad_line(tmp_path):
+    row = {"method": "LGPS", "budget": "10", "replicate": 0, "scene": "pcd0100", "correct": True}
+    good = tmp_path / "p.jsonl.gz"
+    with gzip.open(good, "wt") as f:
+        f.write(json.dumps(row) + "\n")
+    assert read_predictions(good) == {("LGPS", "10", 0, "pcd0100"): True}
+    bad = tmp_path / "q.jsonl"
+    bad.write_text(json.dumps(row) + "\n" + '{"method": "LGPS"}\n')
+    with pytest.raises(ValueError, match=r"q.jsonl:2: not a prediction row"):
+        read_predictions(bad)
