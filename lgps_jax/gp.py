@@ -17,8 +17,8 @@ of budgets x replicates in one call:
   code: their block of ``K_zz`` decouples, their whitened ``q(v)`` stays at the prior with zero
   gradient, and the fit equals the unpadded one (``tests/test_gp.py`` checks it).
 
-Opening regressor: a GP regression on the positive labels' openings (prior mean = their mean, or a
-configured default without positives), sharing the classifier's learned kernel, solved in closed
+Opening regressor: a GP regression on the positive labels' log openings (prior mean = their mean, or
+a configured default without positives), sharing the classifier's learned kernel, solved in closed
 form with the same masking (subset of regressors on M of the positives: exact up to M of them).
 """
 
@@ -64,7 +64,7 @@ class GPConfig:
       lengthscale: initial lengthscale, as a multiple of the labels' mean pairwise distance.
       variance: initial kernel variance.
       jitter: added to the diagonal of K_zz.
-      opening_noise: observation noise of the opening regressor, as a fraction of the openings' variance.
+      opening_noise: observation noise of the opening regressor, as a fraction of its signal variance.
       default_opening: opening (pixels) predicted when no positive label exists.
     """
 
@@ -88,12 +88,12 @@ class PreferenceGP(eqx.Module):
 
 
 class OpeningGP(eqx.Module):
-    """A fitted opening regressor: GP-regression weights on the labels' codes."""
+    """A fitted opening regressor: GP-regression weights on the labels' codes, on log openings."""
 
     kernel: gpx.kernels.AbstractKernel
     codes: jax.Array  # (M, D) regressor inputs: codes of up to M positives, the rest parked far away
-    weights: jax.Array  # (M,) closed-form weights, 0 on parked slots
-    mean: jax.Array  # () prior mean opening (pixels)
+    weights: jax.Array  # (M,) closed-form weights on the log openings, 0 on parked slots
+    log_mean: jax.Array  # () prior mean of the log opening (log pixels)
 
 
 def _kernel(config: GPConfig, lengthscale: jax.Array, variance: jax.Array, n_dims: int):
@@ -221,12 +221,17 @@ def fit(codes, labels, labels_mask, key, config: GPConfig = GPConfig()) -> Prefe
 
 @partial(jax.jit, static_argnames="config")
 def fit_opening(codes, openings, positive_mask, kernel, config: GPConfig = GPConfig()) -> OpeningGP:
-    """GP regression of the openings ``(N,)`` of the masked-in positives on their codes ``(N, D)``.
+    """GP regression of the log openings ``(N,)`` of the masked-in positives on their codes ``(N, D)``.
 
     ``kernel`` gives the correlation structure (the classifier's learned kernel,
     ``model.q.model.prior.kernel``, used as a correlation); the prior mean is the positives' mean
-    opening (``config.default_opening`` without positives), the noise ``config.opening_noise`` of
-    the signal variance (which cancels from the predictive mean).
+    log opening (``log(config.default_opening)`` without positives), the noise
+    ``config.opening_noise`` of the signal variance (which cancels from the predictive mean).
+
+    Log, because an opening is a scale and the rectangle metric compares widths by their ratio
+    (IoU): the regressor predicts a geometric mean, which one wide label pulls up less than an
+    arithmetic one. On the Cornell every-budget sweep that choice is right on 26 test-scene
+    choices where regression on pixels is wrong, and wrong on 4 (README, label-budget sweep).
 
     Subset of regressors on ``M = config.num_inducing`` of the positives (a fixed random choice,
     the rest of the ``M`` slots parked far away): the predictive mean uses every positive, in
@@ -235,10 +240,12 @@ def fit_opening(codes, openings, positive_mask, kernel, config: GPConfig = GPCon
     few thousand labels' matrices no longer fit in memory once vmapped over a sweep.
     """
     codes = jnp.asarray(codes, jnp.float32)
-    openings = jnp.asarray(openings, jnp.float32)
+    # Masked-out slots may hold anything (padding zeros): they get log 1 = 0 and weight 0. Openings
+    # below 1 px (no real gripper) count as 1 px, so the log stays finite.
+    openings = jnp.log(jnp.where(positive_mask, jnp.maximum(jnp.asarray(openings, jnp.float32), 1.0), 1.0))
     m = positive_mask.astype(jnp.float32)
     count = m.sum()
-    mean = jnp.where(count > 0, jnp.sum(m * openings) / jnp.maximum(count, 1.0), config.default_opening)
+    mean = jnp.where(count > 0, jnp.sum(m * openings) / jnp.maximum(count, 1.0), jnp.log(config.default_opening))
 
     z, used = _fill_slots(codes, positive_mask, jax.random.key(0), config.num_inducing)
 
@@ -253,7 +260,7 @@ def fit_opening(codes, openings, positive_mask, kernel, config: GPConfig = GPCon
     b = jsp.linalg.cho_factor(eye + a @ a.T / nu, lower=True)
     inner = jsp.linalg.cho_solve(b, a @ (m * (openings - mean))) / nu
     weights = jsp.linalg.solve_triangular(lzz.T, inner, lower=False)
-    return OpeningGP(kernel=kernel, codes=z, weights=weights * used, mean=mean)
+    return OpeningGP(kernel=kernel, codes=z, weights=weights * used, log_mean=mean)
 
 
 @jax.jit
@@ -274,4 +281,4 @@ def predict(model: PreferenceGP, codes: jax.Array) -> tuple[jax.Array, jax.Array
 def predict_opening(model: OpeningGP, codes: jax.Array) -> jax.Array:
     """Gripper openings (M,) in pixels for codes (M, D)."""
     cross = model.kernel.cross_covariance(codes, model.codes) / val(model.kernel.variance)
-    return model.mean + cross @ model.weights
+    return jnp.exp(model.log_mean + cross @ model.weights)

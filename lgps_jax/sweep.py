@@ -177,12 +177,12 @@ def logreg_method(config: LogRegConfig = LogRegConfig(), gp_config: gp.GPConfig 
 
 
 def random_method(gp_config: gp.GPConfig = gp.GPConfig()) -> Method:
-    """Random choice among candidates, with the positives' mean opening (the default without any)."""
+    """Random choice among candidates, with the positives' geometric mean opening (the default without any)."""
 
     def method(codes, labels, openings, mask, test_codes, key):
         kernel = gp.heuristic_kernel(codes, mask, gp_config)
         opening = gp.fit_opening(codes, openings, mask & (labels > 0.5), kernel, gp_config)
-        return jnp.zeros(test_codes.shape[0]), jnp.full(test_codes.shape[0], opening.mean)
+        return jnp.zeros(test_codes.shape[0]), jnp.full(test_codes.shape[0], jnp.exp(opening.log_mean))
 
     return method
 

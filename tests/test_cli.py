@@ -104,7 +104,7 @@ def test_fit_writes_a_loadable_model(fitted, vae):
     assert per_label == LabelJitter().codes_per_label == 10
     assert meta["n_codes"] == 4 * per_label and model.opening.codes.shape == (8, TINY.latent_dim)  # --inducing 8
     # The opening regressor was fitted on the two positives (35 px each): it predicts their opening.
-    assert float(model.opening.mean) == pytest.approx(35.0)
+    assert float(np.exp(model.opening.log_mean)) == pytest.approx(35.0, rel=1e-5)
 
 
 def test_fit_errors(fitted, vae, tmp_path, capsys):

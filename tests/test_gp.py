@@ -144,11 +144,12 @@ def test_opening_regressor():
     model = gp.fit(x, y, jnp.ones(30, bool), jax.random.key(0), CONFIG)
     kernel = model.q.model.prior.kernel
     reg = gp.fit_opening(x, openings, positive, kernel, CONFIG)
-    assert float(reg.mean) == pytest.approx(float(openings[positive].mean()), rel=1e-5)
+    geometric_mean = float(jnp.exp(jnp.log(openings[positive]).mean()))
+    assert float(jnp.exp(reg.log_mean)) == pytest.approx(geometric_mean, rel=1e-5)
     err = jnp.abs(gp.predict_opening(reg, x) - openings)[positive]
-    assert float(err.mean()) < float(jnp.abs(openings[positive] - openings[positive].mean()).mean())
-    # Far from every positive the prediction falls back to the prior mean.
-    np.testing.assert_allclose(gp.predict_opening(reg, x + 50.0), reg.mean, atol=1e-3)
+    assert float(err.mean()) < float(jnp.abs(openings[positive] - geometric_mean).mean())
+    # Far from every positive the prediction falls back to the prior: the positives' geometric mean.
+    np.testing.assert_allclose(gp.predict_opening(reg, x + 50.0), geometric_mean, rtol=1e-4)
     none = gp.fit_opening(x, openings, jnp.zeros(30, bool), kernel, CONFIG)
     np.testing.assert_allclose(gp.predict_opening(none, x), CONFIG.default_opening)
 
@@ -156,18 +157,19 @@ def test_opening_regressor():
 def test_opening_regressor_is_exact_up_to_m_positives_and_scales_past_them():
     rng = np.random.default_rng(0)
     x = jnp.asarray(rng.normal(size=(40, 4)), jnp.float32)
-    openings = jnp.asarray(30.0 + 10.0 * rng.normal(size=40), jnp.float32)
+    openings = jnp.asarray(30.0 * np.exp(0.3 * rng.normal(size=40)), jnp.float32)
     positive = jnp.asarray(rng.random(40) < 0.5)
     config = gp.GPConfig(num_inducing=64)
     kernel = gp.heuristic_kernel(x, jnp.ones(40, bool), config)
     reg = gp.fit_opening(x, openings, positive, kernel, config)
-    # Exact GP regression on the positives alone (correlation kernel, noise ratio opening_noise).
-    xp, yp = x[np.asarray(positive)], openings[np.asarray(positive)]
+    # Exact GP regression of the log openings on the positives alone (correlation kernel, noise
+    # ratio opening_noise).
+    xp, yp = x[np.asarray(positive)], jnp.log(openings[np.asarray(positive)])
     corr = kernel.gram(xp).as_matrix() / val(kernel.variance)
     cross = kernel.cross_covariance(x, xp) / val(kernel.variance)
     exact = yp.mean() + cross @ jnp.linalg.solve(corr + config.opening_noise * jnp.eye(len(xp)), yp - yp.mean())
     assert reg.codes.shape == (64, 4) and int((reg.weights != 0).sum()) == len(xp)
-    np.testing.assert_allclose(gp.predict_opening(reg, x), exact, atol=0.2)  # K_zz's jitter, nothing else
+    np.testing.assert_allclose(gp.predict_opening(reg, x), jnp.exp(exact), atol=0.2)  # K_zz's jitter, nothing else
     # 20,000 positives through 128 regressors: finite, and it follows a smooth opening function.
     big = jnp.asarray(rng.normal(size=(20_000, 32)), jnp.float32)
     target = 40.0 + 5.0 * big[:, 0]
