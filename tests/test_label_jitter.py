@@ -57,7 +57,7 @@ def test_fit_model_with_half_turns_knows_each_label_both_ways_round(scene):
     model = fit_model(encoder, [scene], [grasps], [y], config, jitter=LabelJitter(copies=1, half_turn=True))
     # Each label, 1 copy, both turned: the 2 positives are 8 regressors of the opening GP.
     assert int((model.opening.weights != 0).sum()) == 2 * 4
-    np.testing.assert_allclose(model.opening.mean, scene.positives[:2, 3].mean(), rtol=1e-5)
+    np.testing.assert_allclose(np.exp(model.opening.log_mean), np.exp(np.log(scene.positives[:2, 3]).mean()), rtol=1e-5)
     turned = grasps.copy()
     turned[:, 2] += np.pi
     image7 = make_image7(scene.rgb, scene.depth, encoder.patch_config)
