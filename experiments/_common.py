@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gzip
 import json
 import platform
 import warnings
@@ -117,6 +118,33 @@ def scene_candidates(scenes, cache: str | Path | None = None, root: str | Path |
         Path(cache).parent.mkdir(parents=True, exist_ok=True)
         np.savez_compressed(cache, **{s.scene_id: c for s, c in zip(scenes, out)})
     return out
+
+
+PREDICTION_FIELDS = ("method", "budget", "replicate", "scene", "correct")
+
+
+def read_prediction_rows(path: str | Path) -> list[dict]:
+    """The rows of a ``*_predictions.jsonl`` file (or ``.gz``) that the sweeps write, one dict per line.
+
+    Raises ``ValueError`` naming the file and line of a row that is not JSON or lacks one of
+    ``PREDICTION_FIELDS``.
+    """
+    path = Path(path)
+    opener = gzip.open if path.suffix == ".gz" else open
+    rows = []
+    with opener(path, "rt") as f:
+        for number, line in enumerate(f, 1):
+            if not line.strip():
+                continue
+            try:
+                row = json.loads(line)
+                if not isinstance(row, dict) or any(k not in row for k in PREDICTION_FIELDS):
+                    raise ValueError(f"got {line.strip()[:80]}")
+            except ValueError as e:  # json.JSONDecodeError included
+                raise ValueError(f"{path}:{number}: not a prediction row ({e}); expected the JSON lines with "
+                                 f"{', '.join(PREDICTION_FIELDS)} that experiments/cornell_sweep.py writes") from e
+            rows.append(row)
+    return rows
 
 
 def machine_info() -> dict:

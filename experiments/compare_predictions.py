@@ -13,28 +13,19 @@ discordant pairs says how likely that split is by chance. Prints one line per me
 from __future__ import annotations
 
 import argparse
-import gzip
 import json
 from collections import defaultdict
 from pathlib import Path
 
 from scipy.stats import binomtest
 
+from experiments._common import read_prediction_rows
+
 
 def read_predictions(path: Path) -> dict[tuple, bool]:
     """``{(method, budget, replicate, scene): correct}`` of a ``*_predictions.jsonl`` (or ``.gz``) file."""
-    opener = gzip.open if path.suffix == ".gz" else open
-    out = {}
-    with opener(path, "rt") as f:
-        for number, line in enumerate(f, 1):
-            try:
-                row = json.loads(line)
-                key = (row["method"], str(row["budget"]), int(row["replicate"]), row["scene"])
-                out[key] = bool(row["correct"])
-            except (json.JSONDecodeError, KeyError, TypeError, ValueError) as e:
-                raise ValueError(f"{path}:{number}: not a prediction row ({e}); expected the JSON lines "
-                                 "that experiments/cornell_sweep.py writes") from e
-    return out
+    return {(r["method"], str(r["budget"]), int(r["replicate"]), r["scene"]): bool(r["correct"])
+            for r in read_prediction_rows(path)}
 
 
 def paired_counts(a: dict[tuple, bool], b: dict[tuple, bool], methods: list[str]) -> dict:

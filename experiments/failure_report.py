@@ -17,7 +17,6 @@ Writes ``experiments/results/failure_report.json``.
 from __future__ import annotations
 
 import argparse
-import gzip
 import json
 from collections import defaultdict
 from pathlib import Path
@@ -27,7 +26,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from experiments._common import REPO, load_scenes
+from experiments._common import REPO, load_scenes, read_prediction_rows
 from lgps_jax.metrics import angle_difference, rectangle_match
 from lgps_jax.sweep import pad_rows
 
@@ -58,12 +57,6 @@ def miss_geometry(pred: np.ndarray, positives: np.ndarray) -> tuple[float, float
     d = np.hypot(positives[:, 0] - pred[0], positives[:, 1] - pred[1])
     i = int(np.argmin(d))
     return float(d[i]), float(np.degrees(angle_difference(pred[2], positives[i, 2])))
-
-
-def read_rows(path: Path) -> list[dict]:
-    opener = gzip.open if path.suffix == ".gz" else open
-    with opener(path, "rt") as f:
-        return [json.loads(line) for line in f if line.strip()]
 
 
 def report(rows: list[dict], positives: dict[str, np.ndarray]) -> dict:
@@ -101,7 +94,7 @@ def main(argv=None) -> None:
     ap.add_argument("--out", type=Path, default=REPO / "experiments" / "results" / "failure_report.json")
     args = ap.parse_args(argv)
     methods = set(args.methods.split(","))
-    rows = [r for r in read_rows(args.predictions) if r["method"] in methods]
+    rows = [r for r in read_prediction_rows(args.predictions) if r["method"] in methods]
     positives = {s.scene_id: s.positives for s in load_scenes(args.root)}
     result = report(rows, positives)
     for method, budgets in result.items():

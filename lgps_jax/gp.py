@@ -242,14 +242,15 @@ def fit_opening(codes, openings, positive_mask, kernel, config: GPConfig = GPCon
     codes = jnp.asarray(codes, jnp.float32)
     # Masked-out slots may hold anything (padding zeros): they get log 1 = 0 and weight 0. Openings
     # below 1 px (no real gripper) count as 1 px, so the log stays finite.
-    openings = jnp.log(jnp.where(positive_mask, jnp.maximum(jnp.asarray(openings, jnp.float32), 1.0), 1.0))
+    log_openings = jnp.log(jnp.where(positive_mask, jnp.maximum(jnp.asarray(openings, jnp.float32), 1.0), 1.0))
     m = positive_mask.astype(jnp.float32)
     count = m.sum()
-    mean = jnp.where(count > 0, jnp.sum(m * openings) / jnp.maximum(count, 1.0), jnp.log(config.default_opening))
+    log_mean = jnp.where(count > 0, jnp.sum(m * log_openings) / jnp.maximum(count, 1.0),
+                         jnp.log(config.default_opening))
 
     z, used = _fill_slots(codes, positive_mask, jax.random.key(0), config.num_inducing)
 
-    # mean(x) = mean + c(x, Z) (nu C_zz + C_zx C_xz)^-1 C_zx r with correlations c = k / variance,
+    # log opening(x) = log_mean + c(x, Z) (nu C_zz + C_zx C_xz)^-1 C_zx r with correlations c = k / variance,
     # noise ratio nu and residuals r; through C_zz = L L^T, A = L^-1 C_zx and B = I + A A^T / nu
     # (eigenvalues >= 1) the weights are L^-T B^-1 A r / nu, stable in float32 for thousands of codes.
     variance = val(kernel.variance)
@@ -258,9 +259,9 @@ def fit_opening(codes, openings, positive_mask, kernel, config: GPConfig = GPCon
     a = jsp.linalg.solve_triangular(lzz, kernel.cross_covariance(z, codes) / variance * m[None, :], lower=True)
     nu = config.opening_noise
     b = jsp.linalg.cho_factor(eye + a @ a.T / nu, lower=True)
-    inner = jsp.linalg.cho_solve(b, a @ (m * (openings - mean))) / nu
+    inner = jsp.linalg.cho_solve(b, a @ (m * (log_openings - log_mean))) / nu
     weights = jsp.linalg.solve_triangular(lzz.T, inner, lower=False)
-    return OpeningGP(kernel=kernel, codes=z, weights=weights * used, log_mean=mean)
+    return OpeningGP(kernel=kernel, codes=z, weights=weights * used, log_mean=log_mean)
 
 
 @jax.jit
