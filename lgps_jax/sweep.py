@@ -6,7 +6,8 @@ label draws from the other scenes, padded to the largest budget with a mask. A m
 function ``(codes, labels, openings, mask, test_codes, key) -> (scores, openings)``; ``run_sweep``
 vmaps it over budgets x replicates inside one ``jax.jit``, chooses the best candidate of every test
 scene and scores the choice with the rectangle metric, all on the device. ``run_loop`` runs the
-same per-(budget, replicate) function one call at a time, the baseline of the speed comparison.
+same per-(budget, replicate) function one call at a time, the baseline of the speed comparison;
+``run_scores`` returns every candidate's scores of the same fits, to compare selection rules.
 """
 
 from __future__ import annotations
@@ -187,16 +188,24 @@ def random_method(gp_config: gp.GPConfig = gp.GPConfig()) -> Method:
     return method
 
 
-def _one(method: Method, problem_arrays: dict, index, mask, tests, key):
-    """One (budget, replicate): fit on the drawn labels, choose and score on the test scenes."""
+def _scores(method: Method, problem_arrays: dict, index, mask, tests, key):
+    """One (budget, replicate)'s fit on the drawn labels and its test candidates' ``(T, C, ...)`` scores
+    and ``(T, C)`` openings; the second half of ``key`` is left for the choice."""
     p = problem_arrays
-    fit_key, choice_key = jax.random.split(key)
+    fit_key, _ = jax.random.split(key)
     t, c, d = tests.shape[0], p["cand_codes"].shape[1], p["cand_codes"].shape[2]
     test_codes = p["cand_codes"][tests].reshape(t * c, d)
     scores, openings = method(p["label_codes"][index], p["label_y"][index], p["label_openings"][index], mask,
                               test_codes, fit_key)
-    scores, openings = scores.reshape(t, c), openings.reshape(t, c)
-    choice = jax.vmap(choose)(scores, p["cand_mask"][tests], jax.random.split(choice_key, t))
+    return scores.reshape(t, c, *scores.shape[1:]), openings.reshape(t, c)
+
+
+def _one(method: Method, problem_arrays: dict, index, mask, tests, key):
+    """One (budget, replicate): fit on the drawn labels, choose and score on the test scenes."""
+    p = problem_arrays
+    scores, openings = _scores(method, p, index, mask, tests, key)
+    t = tests.shape[0]
+    choice = jax.vmap(choose)(scores, p["cand_mask"][tests], jax.random.split(jax.random.split(key)[1], t))
     rows = jnp.arange(t)
     poses = p["cand_poses"][tests][rows, choice]
     grasps = jnp.concatenate([poses, openings[rows, choice][:, None], jnp.full((t, 1), DEFAULT_HEIGHT)], axis=1)
@@ -226,6 +235,48 @@ def run_sweep(method: Method, problem: SweepProblem, seed: int = 0) -> SweepResu
     out = _sweep(method, _arrays(problem), jnp.asarray(problem.label_index), jnp.asarray(problem.label_mask),
                  jnp.asarray(problem.test_scenes), _keys(problem, seed))
     return SweepResult(*(np.asarray(x) for x in out))
+
+
+@partial(jax.jit, static_argnames="method")
+def _all_scores(method, arrays, index, mask, tests, keys):
+    per_replicate = jax.vmap(partial(_scores, method, arrays), in_axes=(0, 0, 0, 0))
+    return jax.vmap(per_replicate, in_axes=(0, 0, None, 0))(index, mask, tests, keys)
+
+
+def run_scores(method: Method, problem: SweepProblem, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Every test candidate's scores ``(B, R, T, C, ...)`` and openings ``(B, R, T, C)``, from the
+    same fits as :func:`run_sweep` (same keys), in one compiled call.
+
+    A method may return several scores per candidate (``(M, K)`` instead of ``(M,)``) to compare
+    selection rules; :func:`candidate_correct` scores every candidate, so any rule can be judged
+    without refitting.
+    """
+    out = _all_scores(method, _arrays(problem), jnp.asarray(problem.label_index), jnp.asarray(problem.label_mask),
+                      jnp.asarray(problem.test_scenes), _keys(problem, seed))
+    return tuple(np.asarray(x) for x in out)
+
+
+def candidate_correct(problem: SweepProblem, openings) -> np.ndarray:
+    """``(B, R, T, C)`` bool: would each test candidate, with its opening ``openings (B, R, T, C)``, be
+    right under the rectangle metric? (Padding candidates are False.)
+
+    One compiled call per budget: the metric's polygon clipping holds ~50 floats per (candidate,
+    label) pair, so all budgets at once of an every-budget sweep would need ~30 GB.
+    """
+    b, r, t, c = np.shape(openings)
+    poses = jnp.asarray(problem.cand_poses[problem.test_scenes].reshape(r * t, c, 3))
+    positives = jnp.asarray(problem.positives[problem.test_scenes].reshape(r * t, -1, 5))
+    positives_mask = jnp.asarray(problem.positives_mask[problem.test_scenes].reshape(r * t, -1))
+    correct = np.stack([np.asarray(_scene_correct(poses, jnp.asarray(openings[i]).reshape(r * t, c), positives,
+                                                  positives_mask)) for i in range(b)])
+    return correct.reshape(b, r, t, c) & problem.cand_mask[problem.test_scenes]
+
+
+@jax.jit
+def _scene_correct(poses, openings, positives, positives_mask):
+    """``(S, C)``: the metric of candidates ``poses (S, C, 3)`` opened ``openings (S, C)`` on each of S scenes."""
+    grasps = jnp.concatenate([poses, openings[..., None], jnp.full(openings.shape + (1,), DEFAULT_HEIGHT)], axis=-1)
+    return jax.vmap(rectangle_match)(grasps, positives, positives_mask)
 
 
 @partial(jax.jit, static_argnames="method")

@@ -11,8 +11,8 @@ from lgps_jax import gp
 from lgps_jax.data import label_pool, load_cornell
 from lgps_jax.label_jitter import LabelJitter, jitter_grasps
 from lgps_jax.metrics import rectangle_match
-from lgps_jax.sweep import (ALL, build_problem, lgps_method, load_problem, logreg_method, random_method, run_loop,
-                            run_sweep, save_problem, with_label_copies)
+from lgps_jax.sweep import (ALL, build_problem, candidate_correct, lgps_method, load_problem, logreg_method,
+                            random_method, run_loop, run_scores, run_sweep, save_problem, with_label_copies)
 
 CONFIG = gp.GPConfig(num_inducing=16, steps=40)
 
@@ -93,6 +93,28 @@ def test_results_rescore_and_learn(problem):
                 assert bool(rectangle_match(grasp, scenes[s].positives)) == bool(result.correct[i, j, k])
     # Candidates near labels make this easy: with all labels LGPS beats its own 0-label choice.
     assert result.correct[-1].mean() > result.correct[0].mean()
+
+
+def test_every_candidates_scores_are_the_sweeps_own(problem):
+    _, p = problem
+    swept = run_sweep(lgps_method(CONFIG), p, seed=0)
+    scores, openings = run_scores(lgps_method(CONFIG), p, seed=0)
+    b, r, t = swept.correct.shape
+    assert scores.shape == openings.shape == (b, r, t, p.cand_codes.shape[1])
+    correct = candidate_correct(p, openings)
+    valid = p.cand_mask[p.test_scenes]
+    assert not (correct & ~valid).any()  # padding candidates are never right
+    # With labels the choice is the argmax (no ties), so its score and correctness are the sweep's.
+    choice = np.where(valid, scores, -np.inf).argmax(-1)
+    np.testing.assert_allclose(np.take_along_axis(scores, choice[..., None], -1)[..., 0][1:], swept.scores[1:],
+                               rtol=1e-5)
+    np.testing.assert_array_equal(np.take_along_axis(correct, choice[..., None], -1)[..., 0][1:], swept.correct[1:])
+    # Each candidate's correctness is the rectangle metric of its pose and opening.
+    for s_idx in (0, 1):
+        scene = p.test_scenes[1, s_idx]
+        grasps = np.c_[p.cand_poses[scene], openings[2, 1, s_idx], np.full(len(p.cand_poses[scene]), 38.0)]
+        expected = np.asarray(rectangle_match(grasps, p.positives[scene], p.positives_mask[scene])) & p.cand_mask[scene]
+        np.testing.assert_array_equal(correct[2, 1, s_idx], expected)
 
 
 def test_problem_round_trip(problem, tmp_path):
