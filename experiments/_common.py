@@ -147,6 +147,14 @@ def read_prediction_rows(path: str | Path) -> list[dict]:
     return rows
 
 
+def sign_test_p(gained: int, lost: int) -> float:
+    """Exact two-sided sign test of paired trials: how likely ``gained`` vs ``lost`` discordant pairs
+    are by chance (binomial, p = 1/2); 1 without any."""
+    from scipy.stats import binomtest
+
+    return float(binomtest(gained, gained + lost, 0.5).pvalue) if gained + lost else 1.0
+
+
 def machine_info() -> dict:
     """Platform, accelerator and package versions, for every results file."""
     import importlib.metadata as md

@@ -17,9 +17,7 @@ import json
 from collections import defaultdict
 from pathlib import Path
 
-from scipy.stats import binomtest
-
-from experiments._common import read_prediction_rows
+from experiments._common import read_prediction_rows, sign_test_p
 
 
 def read_predictions(path: Path) -> dict[tuple, bool]:
@@ -48,8 +46,7 @@ def paired_counts(a: dict[tuple, bool], b: dict[tuple, bool], methods: list[str]
             cell["lost"] += a[key] and not b[key]
         gained = sum(c["gained"] for c in per_budget.values())
         lost = sum(c["lost"] for c in per_budget.values())
-        p = binomtest(gained, gained + lost, 0.5).pvalue if gained + lost else 1.0
-        result[method] = {"trials": len(keys_a), "gained": gained, "lost": lost, "sign_test_p": p,
+        result[method] = {"trials": len(keys_a), "gained": gained, "lost": lost, "sign_test_p": sign_test_p(gained, lost),
                           "per_budget": dict(per_budget)}
     return result
 

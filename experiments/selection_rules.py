@@ -34,10 +34,10 @@ from pathlib import Path
 import lgps_jax  # noqa: F401  (XLA flags before jax)
 import jax.numpy as jnp
 import numpy as np
-from scipy.stats import binomtest
 
-from experiments._common import REPO, finish_percent_plot, machine_info
+from experiments._common import REPO, finish_percent_plot, machine_info, sign_test_p
 from lgps_jax import gp
+from lgps_jax.metrics import angle_difference
 from lgps_jax.sweep import ALL, candidate_correct, load_problem, run_scores
 
 LCB = (0.5, 1.0, 2.0)
@@ -61,7 +61,7 @@ def smoothed(scores, poses, valid, radius: float, angle: float = SMOOTH_RAD):
     """``scores (..., C)`` averaged over each scene's candidates ``poses (..., C, 3)`` with Gaussian
     weights in distance (``radius`` px) and grasp-angle difference (mod pi, ``angle`` rad)."""
     d = np.linalg.norm(poses[..., :, None, :2] - poses[..., None, :, :2], axis=-1)
-    dth = np.abs((poses[..., :, None, 2] - poses[..., None, :, 2] + np.pi / 2) % np.pi - np.pi / 2)
+    dth = np.asarray(angle_difference(poses[..., :, None, 2], poses[..., None, :, 2]))
     w = np.exp(-0.5 * (d / radius) ** 2 - 0.5 * (dth / angle) ** 2) * valid[..., None, :]
     return np.einsum("...ij,...j->...i", w, scores) / np.maximum(w.sum(-1), 1e-12)
 
@@ -119,7 +119,7 @@ def judge(problem, outputs, correct) -> dict:
         lost = int((~right[keep] & base[keep]).sum())
         result[name] = {"budgets": per_budget, "mean_over_budgets": float(right[keep].mean() * 100),
                         "gained": gained, "lost": lost,
-                        "p": float(binomtest(gained, gained + lost).pvalue) if gained + lost else 1.0}
+                        "p": sign_test_p(gained, lost)}
     return result
 
 
@@ -137,7 +137,7 @@ def pool(results: list[dict]) -> dict:
         pooled[name] = {"budgets": budgets,
                         "mean_over_budgets": float(np.mean([b["mean"] for b in budgets.values()])),
                         "gained": gained, "lost": lost,
-                        "p": float(binomtest(gained, gained + lost).pvalue) if gained + lost else 1.0}
+                        "p": sign_test_p(gained, lost)}
     return pooled
 
 

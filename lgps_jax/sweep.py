@@ -200,6 +200,12 @@ def _scores(method: Method, problem_arrays: dict, index, mask, tests, key):
     return scores.reshape(t, c, *scores.shape[1:]), openings.reshape(t, c)
 
 
+def _scored_grasps(poses, openings):
+    """Grasps ``(..., 5)`` of candidate ``poses (..., 3)`` opened ``openings (...)``, at the metric's
+    fixed rectangle height."""
+    return jnp.concatenate([poses, openings[..., None], jnp.full(openings.shape + (1,), DEFAULT_HEIGHT)], axis=-1)
+
+
 def _one(method: Method, problem_arrays: dict, index, mask, tests, key):
     """One (budget, replicate): fit on the drawn labels, choose and score on the test scenes."""
     p = problem_arrays
@@ -208,7 +214,7 @@ def _one(method: Method, problem_arrays: dict, index, mask, tests, key):
     choice = jax.vmap(choose)(scores, p["cand_mask"][tests], jax.random.split(jax.random.split(key)[1], t))
     rows = jnp.arange(t)
     poses = p["cand_poses"][tests][rows, choice]
-    grasps = jnp.concatenate([poses, openings[rows, choice][:, None], jnp.full((t, 1), DEFAULT_HEIGHT)], axis=1)
+    grasps = _scored_grasps(poses, openings[rows, choice])
     correct = jax.vmap(rectangle_match)(grasps, p["positives"][tests], p["positives_mask"][tests])
     return correct, grasps, scores[rows, choice]
 
@@ -275,8 +281,7 @@ def candidate_correct(problem: SweepProblem, openings) -> np.ndarray:
 @jax.jit
 def _scene_correct(poses, openings, positives, positives_mask):
     """``(S, C)``: the metric of candidates ``poses (S, C, 3)`` opened ``openings (S, C)`` on each of S scenes."""
-    grasps = jnp.concatenate([poses, openings[..., None], jnp.full(openings.shape + (1,), DEFAULT_HEIGHT)], axis=-1)
-    return jax.vmap(rectangle_match)(grasps, positives, positives_mask)
+    return jax.vmap(rectangle_match)(_scored_grasps(poses, openings), positives, positives_mask)
 
 
 @partial(jax.jit, static_argnames="method")
