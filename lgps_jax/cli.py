@@ -285,7 +285,10 @@ def cmd_sweep(args) -> int:
         print(f"lgps sweep: error: experiments.cornell_sweep is not importable ({e}); it ships with the "
               "repository, not the package: install the checkout with `pip install -e .`", file=sys.stderr)
         return 2
-    payload = cornell_sweep.main(args.rest, prog="lgps sweep")
+    from lgps_jax.stall import restart_on_cpu_stall
+
+    with restart_on_cpu_stall():
+        payload = cornell_sweep.main(args.rest, prog="lgps sweep")
     print(json.dumps({k: {b: round(v["mean"], 1) for b, v in per.items()} for k, per in payload.items()
                       if not k.startswith("_")}))
     return 0
