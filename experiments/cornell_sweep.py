@@ -34,8 +34,8 @@ from lgps_jax import gp, label_jitter
 from lgps_jax.encoding import encode_problem
 from lgps_jax.logreg import LogRegConfig
 from lgps_jax.select import DEFAULT_VAE, load_encoder
-from lgps_jax.sweep import ALL, lgps_method, load_problem, logreg_method, random_method, run_loop, run_sweep, save_problem
 from lgps_jax.stall import restart_on_cpu_stall
+from lgps_jax.sweep import ALL, lgps_method, load_problem, logreg_method, random_method, run_loop, run_sweep, save_problem
 
 PAPER = {"LGPS (paper, full Cornell)": [(16, 66.0), (68, 76.0), (80, 80.0), (344, 89.5)],
          "GR-ConvNet (paper)": [(68, 55.0)], "GG-CNN (paper)": [(68, 49.0)], "random (paper)": [(0, 29.0)]}

@@ -39,8 +39,8 @@ from lgps_jax import gp, online
 from lgps_jax.encoding import encode_problem
 from lgps_jax.label_jitter import LabelJitter
 from lgps_jax.select import DEFAULT_VAE
-from lgps_jax.sweep import ALL, lgps_method, run_sweep
 from lgps_jax.stall import restart_on_cpu_stall
+from lgps_jax.sweep import ALL, lgps_method, run_sweep
 
 # Per dataset kind: candidate cache, offline budget step, output name.
 DEFAULTS = {"cornell": ("cornell_candidates.npz", 20, "online"), "sim": ("sim_candidates.npz", 4, "online_sim")}

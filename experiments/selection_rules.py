@@ -38,8 +38,8 @@ import numpy as np
 from experiments._common import REPO, finish_percent_plot, machine_info, sign_test_p
 from lgps_jax import gp
 from lgps_jax.metrics import angle_difference
-from lgps_jax.sweep import ALL, candidate_correct, load_problem, run_scores
 from lgps_jax.stall import restart_on_cpu_stall
+from lgps_jax.sweep import ALL, candidate_correct, load_problem, run_scores
 
 LCB = (0.5, 1.0, 2.0)
 SMOOTH_PX = (4.0, 8.0)

@@ -39,8 +39,8 @@ from lgps_jax.candidates import CandidateConfig, segment
 from lgps_jax.demo import DemoConfig, parts_at
 from lgps_jax.encoding import encode_problem
 from lgps_jax.logreg import LogRegConfig
-from lgps_jax.sweep import ALL, lgps_method, logreg_method, random_method, run_sweep
 from lgps_jax.stall import restart_on_cpu_stall
+from lgps_jax.sweep import ALL, lgps_method, logreg_method, random_method, run_sweep
 
 PAPER = {"LGPS (paper, real dataset)": [(24, 74.0), (96, 93.57)], "GR-ConvNet (paper)": [(300, 75.0)],
          "GG-CNN (paper)": [(300, 60.0)]}
