@@ -145,6 +145,8 @@ def main(argv=None, prog: str | None = None):
     ap.add_argument("--kernel", choices=("rbf", "matern52"), default=gp.GPConfig.kernel)
     ap.add_argument("--lengthscale", type=float, default=gp.GPConfig.lengthscale,
                     help="initial lengthscale, x the labels' mean pairwise distance")
+    ap.add_argument("--selection", choices=("lcb", "probability"), default=gp.GPConfig.selection,
+                    help="LGPS's rule for the best candidate (gp.GPConfig.selection; 'probability' is the paper's)")
     ap.add_argument("--loop", choices=("lgps", "all", "none"), default="lgps",
                     help="which methods also run as a Python loop for the speed ratio")
     ap.add_argument("--methods", default="LGPS,Ours-LR,random")
@@ -167,7 +169,7 @@ def main(argv=None, prog: str | None = None):
                 arrays = dict(f)
             np.savez_compressed(args.save_problem, scene_ids=np.array(scene_ids), **arrays)
     gp_config = gp.GPConfig(steps=args.gp_steps, num_inducing=args.inducing, hyperparameters=args.hyperparameters,
-                            kernel=args.kernel, lengthscale=args.lengthscale)
+                            kernel=args.kernel, lengthscale=args.lengthscale, selection=args.selection)
     methods = {"LGPS": lgps_method(gp_config), "Ours-LR": logreg_method(LogRegConfig(), gp_config),
                "random": random_method(gp_config)}
     methods = {k: v for k, v in methods.items() if k in args.methods.split(",")}

@@ -5,11 +5,13 @@
     python -m experiments.selection_rules --problem PROBLEM.npz [--seed S] [--out OUT.json]
     python -m experiments.selection_rules --pool OUT_1.json OUT_2.json ... --out POOLED.json
 
-LGPS chooses the candidate of highest predictive probability. With the same fits (``run_scores``:
-same problem, same keys as ``cornell_sweep``), this scores every candidate of every test scene under
-the rectangle metric once and judges other rules on the same choices' footing:
+The paper chooses the candidate of highest predictive probability; this experiment found the lower
+confidence bound ``lcb 2`` better, and it is now LGPS's default (``lgps_jax.gp.GPConfig.selection``).
+With the same fits (``run_scores``: same problem, same keys as ``cornell_sweep``), this scores every
+candidate of every test scene under the rectangle metric once and judges other rules on the same
+choices' footing, each paired against the probability:
 
-    probability    p(y = 1 | z), LGPS's rule
+    probability    p(y = 1 | z), the paper's rule
     latent mean    the GP's mean of f, ignoring its variance
     lcb k          mean - k sd: prefer candidates the model is sure of
     ucb k          mean + k sd: prefer unexplored ones

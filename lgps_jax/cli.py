@@ -82,7 +82,7 @@ def load_model(path, vae: str | Path | None = None):
 
     tree, meta = checkpoint.load(path, MODEL_KIND, jax.eval_shape(shapes))
     tree = jax.tree.map(jax.numpy.asarray, tree)
-    return LGPSModel(encoder=encoder, classifier=tree["classifier"], opening=tree["opening"]), meta
+    return LGPSModel(encoder=encoder, classifier=tree["classifier"], opening=tree["opening"], gp_config=config), meta
 
 
 # ----------------------------------------------------------------------------------------------- inputs

@@ -66,6 +66,14 @@ class GPConfig:
       jitter: added to the diagonal of K_zz.
       opening_noise: observation noise of the opening regressor, as a fraction of its signal variance.
       default_opening: opening (pixels) predicted when no positive label exists.
+      selection: how :func:`selection_scores` ranks candidates. ``"lcb"``: the latent mean minus
+        ``lcb_sd`` posterior standard deviations, which prefers candidates the model is sure of;
+        ``"probability"``: Phi(mu / sqrt(1 + var)), the paper's. Paired over 20 Cornell
+        replicates (``experiments/results/selection_rules/pooled.json``; ``lcb_sd = 2`` picked on
+        replicates 0-4) the bound gains 45 choices and loses 22 (p = 0.007; 33 / 17 on the 15 it was
+        not picked on), and on the simulated hammer, two labels, it chose the preferred part in
+        21 of 21 views in each of 10 trials against 18.7 on average for the probability.
+      lcb_sd: standard deviations below the mean for ``selection="lcb"``.
     """
 
     kernel: Literal["rbf", "matern52"] = "rbf"
@@ -79,6 +87,8 @@ class GPConfig:
     jitter: float = 1e-4
     opening_noise: float = 0.1
     default_opening: float = 50.0
+    selection: Literal["lcb", "probability"] = "lcb"
+    lcb_sd: float = 2.0
 
 
 class PreferenceGP(eqx.Module):
@@ -276,6 +286,19 @@ def predict(model: PreferenceGP, codes: jax.Array) -> tuple[jax.Array, jax.Array
     mean, variance = qx.mean.reshape(-1), qx.variance.reshape(-1)
     prob = jsp.stats.norm.cdf(mean / jnp.sqrt(1.0 + variance))
     return prob, mean, variance
+
+
+def selection_scores(model: PreferenceGP, codes: jax.Array, config: GPConfig = GPConfig()) -> jax.Array:
+    """The key ``(M,)`` by which the best of the codes ``(M, D)`` is chosen (``config.selection``).
+
+    Without labels every code gets the same key, so the choice is uniformly random.
+    """
+    prob, mean, variance = predict(model, codes)
+    if config.selection == "probability":
+        return prob
+    if config.selection == "lcb":
+        return mean - config.lcb_sd * jnp.sqrt(variance)
+    raise ValueError(f"GPConfig.selection {config.selection!r}; expected 'lcb' or 'probability'")
 
 
 @jax.jit

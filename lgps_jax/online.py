@@ -207,11 +207,11 @@ def _openings(classifier, codes, labels, openings, mask, config: gp.GPConfig):
     return gp.fit_opening(codes, openings, mask & (labels > 0.5), classifier.q.model.prior.kernel, config)
 
 
-def _test_score(classifier, opening, p, tests, key):
+def _test_score(classifier, opening, p, tests, key, config: gp.GPConfig):
     """Fraction of the test scenes ``tests (T,)`` whose chosen grasp matches a positive."""
     t, c, d = tests.shape[0], p["cand_codes"].shape[1], p["cand_codes"].shape[2]
     codes = p["cand_codes"][tests].reshape(t * c, d)
-    scores = gp.predict(classifier, codes)[0].reshape(t, c)
+    scores = gp.selection_scores(classifier, codes, config).reshape(t, c)
     widths = gp.predict_opening(opening, codes).reshape(t, c)
     choice = jax.vmap(choose)(scores, p["cand_mask"][tests], jax.random.split(key, t))
     rows = jnp.arange(t)
@@ -229,7 +229,7 @@ def _session(p, stream, tests, key, active, config: OnlineConfig):
     model = prior_model(buf["codes"], buf["mask"], gcfg)
     opening = _openings(model, buf["codes"], buf["y"], buf["open"], buf["mask"], gcfg)
     key, k0 = jax.random.split(key)
-    score0 = _test_score(model, opening, p, tests, k0)
+    score0 = _test_score(model, opening, p, tests, k0, gcfg)
 
     def push(buf, count, add, code, y, width):
         i = jnp.where(add, count, cap)  # index cap is out of bounds: the scatter drops the write
@@ -245,11 +245,11 @@ def _session(p, stream, tests, key, active, config: OnlineConfig):
         valid = p["cand_mask"][s]
         live = (scene >= 0) & valid.any()
         codes = p["cand_codes"][s]
-        prob, mean, var = gp.predict(model, codes)
+        _, mean, var = gp.predict(model, codes)
         widths = gp.predict_opening(opening, codes)
         grasps = jnp.concatenate([p["cand_poses"][s], widths[:, None], jnp.full((codes.shape[0], 1), DEFAULT_HEIGHT)], 1)
         right = jax.vmap(rectangle_match, in_axes=(0, None, None))(grasps, p["positives"][s], p["positives_mask"][s])
-        index = choose(prob, valid, k_choose)
+        index = choose(gp.selection_scores(model, codes, gcfg), valid, k_choose)
         wrong = live & ~right[index]
         before = count
         buf, count = push(buf, count, wrong, codes[index], 0.0, widths[index])
@@ -273,7 +273,7 @@ def _session(p, stream, tests, key, active, config: OnlineConfig):
         def update(model):
             model = refit(model, buf["codes"], buf["y"], buf["mask"], gcfg, config.refit_steps)
             opening = _openings(model, buf["codes"], buf["y"], buf["open"], buf["mask"], gcfg)
-            return model, opening, _test_score(model, opening, p, tests, k_test)
+            return model, opening, _test_score(model, opening, p, tests, k_test, gcfg)
 
         # No new label (an accepted grasp, no query): the model, and so its score, stay as they were.
         model, opening, score = jax.lax.cond(count > before, update, lambda m: (m, opening, score), model)

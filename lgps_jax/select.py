@@ -54,11 +54,13 @@ def load_encoder(path: str | Path = DEFAULT_VAE) -> Encoder:
 
 
 class LGPSModel(eqx.Module):
-    """Everything ``select`` needs: the encoder, the fitted classifier and opening regressor."""
+    """Everything ``select`` needs: the encoder, the fitted classifier and opening regressor, and the
+    GP configuration they were fitted with (its ``selection`` rule picks the candidate)."""
 
     encoder: Encoder
     classifier: gp.PreferenceGP
     opening: gp.OpeningGP
+    gp_config: gp.GPConfig = eqx.field(static=True, default=gp.GPConfig())
 
 
 @dataclasses.dataclass(frozen=True)
@@ -106,7 +108,7 @@ def select_arrays(model: LGPSModel, image7: jax.Array, depth: jax.Array, candida
     """
     codes = model.encoder(image7, candidates)
     scores, _, _ = gp.predict(model.classifier, codes)
-    index = choose(scores, valid, key)
+    index = choose(gp.selection_scores(model.classifier, codes, model.gp_config), valid, key)
     width = gp.predict_opening(model.opening, codes[index][None])[0]
     grasp = jnp.concatenate([candidates[index], jnp.stack([width, jnp.asarray(DEFAULT_HEIGHT, width.dtype)])])
     return grasp, grasp_height(depth, grasp), index, scores
@@ -151,7 +153,7 @@ def fit_model(
     openings = np.concatenate(openings) if openings else np.zeros(1, np.float32)
     classifier = gp.fit(codes, labels, mask, jax.random.key(seed), gp_config)
     opening = gp.fit_opening(codes, openings, mask & (labels > 0.5), classifier.q.model.prior.kernel, gp_config)
-    return LGPSModel(encoder=encoder, classifier=classifier, opening=opening)
+    return LGPSModel(encoder=encoder, classifier=classifier, opening=opening, gp_config=gp_config)
 
 
 def select(scene: Scene, model: LGPSModel, candidate_config: CandidateConfig | None = None,

@@ -155,12 +155,12 @@ class SweepResult:
 
 
 def lgps_method(config: gp.GPConfig = gp.GPConfig()) -> Method:
-    """LGPS: the SVGP classifier scores, the GP regressor on positives gives openings."""
+    """LGPS: the SVGP classifier scores (``config.selection``), the GP regressor on positives gives openings."""
 
     def method(codes, labels, openings, mask, test_codes, key):
         classifier = gp.fit(codes, labels, mask, key, config)
         opening = gp.fit_opening(codes, openings, mask & (labels > 0.5), classifier.q.model.prior.kernel, config)
-        return gp.predict(classifier, test_codes)[0], gp.predict_opening(opening, test_codes)
+        return gp.selection_scores(classifier, test_codes, config), gp.predict_opening(opening, test_codes)
 
     return method
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -109,6 +111,23 @@ def test_zero_labels_is_the_prior_and_choice_is_random():
     assert (counts > 0).sum() > 20  # spread over (almost) all candidates, not index 0
     # Padding is never chosen.
     assert int(choose(prob, jnp.arange(30) < 3, jax.random.key(0))) < 3
+
+
+def test_selection_scores_follow_the_configured_rule():
+    x, y = _toy()
+    model = gp.fit(x[:10], y[:10], jnp.ones(10, bool), jax.random.key(0), CONFIG)
+    xt = jnp.concatenate([x[10:], x[10:] + 4.0])  # near the labels, and far from them (unsure)
+    prob, mean, var = gp.predict(model, xt)
+    lcb = gp.selection_scores(model, xt, CONFIG)
+    np.testing.assert_allclose(lcb, mean - 2.0 * jnp.sqrt(var), rtol=1e-6)
+    np.testing.assert_array_equal(gp.selection_scores(model, xt, dataclasses.replace(CONFIG, selection="probability")), prob)
+    # Far from every label the bound sits at the prior's -2 sd, below every sure positive.
+    assert float(lcb[20:].max()) < float(lcb[:20][y[10:] > 0.5].min())
+    # Without labels every key is the same, so the choice stays uniformly random.
+    prior = gp.fit(x, y, jnp.zeros(30, bool), jax.random.key(0), CONFIG)
+    assert len(np.unique(np.asarray(gp.selection_scores(prior, xt, CONFIG)))) == 1
+    with pytest.raises(ValueError, match="'ucb'"):
+        gp.selection_scores(model, xt, dataclasses.replace(CONFIG, selection="ucb"))
 
 
 @pytest.mark.parametrize("label", [1.0, 0.0])

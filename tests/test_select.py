@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 
 import jax.numpy as jnp
@@ -11,7 +12,7 @@ import pytest
 from lgps_jax import gp
 from lgps_jax.data import load_cornell
 from lgps_jax.geometry import closing_axis
-from lgps_jax.patches import PatchConfig
+from lgps_jax.patches import PatchConfig, make_image7
 from lgps_jax.select import Encoder, fit_model, grasp_height, select
 from lgps_jax.vae import VAEConfig, init_vae
 
@@ -40,7 +41,14 @@ def test_select_end_to_end(scenes, encoder):
     n = len(sel.candidates)
     assert sel.scores.shape == (n,) and n > 10
     assert np.all((sel.scores >= 0) & (sel.scores <= 1))
-    assert sel.index == int(np.argmax(sel.scores))
+    # The choice follows the model's selection rule (default: the lower confidence bound), the
+    # returned scores are probabilities either way.
+    codes = model.encoder(make_image7(test.rgb, test.depth, encoder.patch_config), jnp.asarray(sel.candidates))
+    _, mean, var = gp.predict(model.classifier, codes)
+    assert model.gp_config.selection == "lcb"
+    assert sel.index == int(np.argmax(mean - model.gp_config.lcb_sd * np.sqrt(var)))
+    by_probability = dataclasses.replace(model, gp_config=dataclasses.replace(model.gp_config, selection="probability"))
+    assert select(test, by_probability, seed=0).index == int(np.argmax(sel.scores))
     np.testing.assert_allclose(sel.grasp[:3], sel.candidates[sel.index], atol=1e-5)
     assert sel.grasp[4] == 38.0
     assert 5.0 < sel.grasp[3] < 200.0  # an opening from the positives' regression
