@@ -99,6 +99,8 @@ def scene_candidates(scenes, cache: str | Path | None = None, root: str | Path |
 
     Computed with the Cornell generator (MOG2 cue from ``root/backgrounds`` when it exists).
     """
+    import cv2
+
     from lgps_jax.candidates import CandidateConfig, NoObjectError, cornell_background_dir, generate
 
     if cache is not None and Path(cache).exists():
@@ -107,6 +109,9 @@ def scene_candidates(scenes, cache: str | Path | None = None, root: str | Path |
                 return [f[s.scene_id] for s in scenes]
     bg = cornell_background_dir(root or DEFAULT_CORNELL)
     config = CandidateConfig(background_dir=str(bg) if bg else None)
+    # GrabCut draws from OpenCV's process-wide RNG: seed 0 is the state a fresh process starts in,
+    # so the candidates do not depend on GrabCut calls made earlier in this process (README, Notes).
+    cv2.setRNGSeed(0)
     out = []
     for s in scenes:
         try:

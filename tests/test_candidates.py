@@ -270,3 +270,26 @@ def test_real_cornell_scene(cornell_root):
     low, high = corners.min(axis=0) - 25, corners.max(axis=0) + 25
     inside = np.all((poses[:, :2] >= low) & (poses[:, :2] <= high), axis=1)
     assert inside.mean() > 0.9
+
+
+def test_experiment_candidates_do_not_depend_on_earlier_grabcut_calls(cornell_root, monkeypatch):
+    """GrabCut draws from OpenCV's process-wide RNG; the experiments' candidate sets reset it."""
+    from experiments._common import scene_candidates
+    from lgps_jax.data import load_cornell_scene
+
+    scenes = [load_cornell_scene(cornell_root / "01" / f"pcd0{i}r.png") for i in (100, 146)]
+    image = np.random.default_rng(0).integers(0, 255, (60, 80, 3), dtype=np.uint8)
+
+    def other_grabcuts():  # unrelated calls that move the shared RNG on
+        for _ in range(3):
+            mask = np.full((60, 80), cv2.GC_PR_FGD, np.uint8)
+            mask[:, :20] = cv2.GC_BGD
+            cv2.grabCut(image, mask, None, np.zeros((1, 65)), np.zeros((1, 65)), 1, cv2.GC_INIT_WITH_MASK)
+
+    first = scene_candidates(scenes, None, cornell_root)
+    other_grabcuts()
+    assert all(np.array_equal(a, b) for a, b in zip(first, scene_candidates(scenes, None, cornell_root)))
+    # Without the reset the same calls change them.
+    monkeypatch.setattr(cv2, "setRNGSeed", lambda seed: None)
+    other_grabcuts()
+    assert not all(np.array_equal(a, b) for a, b in zip(first, scene_candidates(scenes, None, cornell_root)))
