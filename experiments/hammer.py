@@ -79,6 +79,8 @@ def main(argv=None) -> dict:
     ap.add_argument("--hyperparameters", choices=("shared", "ard", "fixed"), default=DemoConfig.gp.hyperparameters,
                     help="kernel hyperparameters the GP fit learns (gp.GPConfig.hyperparameters; "
                          "default: lgps_jax.demo.DemoConfig's)")
+    ap.add_argument("--selection", choices=("lcb", "probability"), default=DemoConfig.gp.selection,
+                    help="LGPS's rule for the best candidate (gp.GPConfig.selection; 'probability' is the paper's)")
     label_jitter.add_arguments(ap, DemoConfig.label_jitter)
     ap.add_argument("--backend", choices=("auto", "c", "mjx"), default="auto")
     ap.add_argument("--out", type=Path, default=REPO / "experiments" / "results")
@@ -90,7 +92,8 @@ def main(argv=None) -> dict:
 
     # The demo's trial builds its own camera-matched encoder from this one (for_camera inside).
     encoder, vae = experiment_encoder(args.vae or default_vae(), args.tiny)
-    gp_config = dataclasses.replace(DemoConfig.gp, steps=args.gp_steps, hyperparameters=args.hyperparameters)
+    gp_config = dataclasses.replace(DemoConfig.gp, steps=args.gp_steps, hyperparameters=args.hyperparameters,
+                                    selection=args.selection)
     jitter = label_jitter.from_arguments(args)
     backend = auto_backend() if args.backend == "auto" else args.backend
     trials, counts = [], []

@@ -87,6 +87,8 @@ def main(argv=None) -> dict:
     ap.add_argument("--max-budget", type=int, default=None,
                     help="stepped offline budgets stop here (default: the smallest pool); the whole pool is always run")
     ap.add_argument("--gp-steps", type=int, default=gp.GPConfig.steps)
+    ap.add_argument("--selection", choices=("lcb", "probability"), default=gp.GPConfig.selection,
+                    help="LGPS's rule for the best candidate (gp.GPConfig.selection; 'probability' is the paper's)")
     ap.add_argument("--refit-steps", type=int, default=online.OnlineConfig.refit_steps)
     ap.add_argument("--online-hyperparameters", choices=("fixed", "shared", "ard"),
                     default=online.OnlineConfig.gp.hyperparameters,
@@ -119,7 +121,7 @@ def main(argv=None) -> dict:
     t_encode = time.perf_counter() - t0
 
     results, timings = {}, {"encode_seconds": t_encode}
-    gp_config = gp.GPConfig(steps=args.gp_steps)
+    gp_config = gp.GPConfig(steps=args.gp_steps, selection=args.selection)
     t = time.perf_counter()
     offline = run_sweep(lgps_method(gp_config), problem, args.seed)
     timings["offline_seconds"] = time.perf_counter() - t

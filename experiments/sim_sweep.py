@@ -93,6 +93,8 @@ def main(argv=None):
     ap.add_argument("--once", action="store_true", help="time the first (compiling) call only; no repeat")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--gp-steps", type=int, default=gp.GPConfig.steps)
+    ap.add_argument("--selection", choices=("lcb", "probability"), default=gp.GPConfig.selection,
+                    help="LGPS's rule for the best candidate (gp.GPConfig.selection; 'probability' is the paper's)")
     ap.add_argument("--out", default=str(REPO / "experiments" / "results"))
     ap.add_argument("--tag", default="sim")
     label_jitter.add_arguments(ap)
@@ -113,7 +115,7 @@ def main(argv=None):
     problem, t_encode = encode_problem(encoder, scenes, candidates, budgets, args.replicates, args.seed, jitter)
     n_labels = len(problem.label_codes) // jitter.codes_per_label
 
-    gp_config = gp.GPConfig(steps=args.gp_steps)
+    gp_config = gp.GPConfig(steps=args.gp_steps, selection=args.selection)
     methods = {"LGPS": lgps_method(gp_config), "Ours-LR": logreg_method(LogRegConfig(), gp_config),
                "random": random_method(gp_config)}
     tol = DemoConfig().part_tolerance

@@ -159,7 +159,7 @@ def cmd_fit(args) -> int:
     grouped = labels_by_scene(labels)
     scenes = [_read_scene(path, _depth_next_to(path)) for path in grouped]
     encoder = load_encoder(args.vae)
-    config = gp.GPConfig(steps=args.steps, num_inducing=args.inducing)
+    config = gp.GPConfig(steps=args.steps, num_inducing=args.inducing, selection=args.selection)
     jitter = label_jitter.from_arguments(args)
     model = fit_model(encoder, scenes, [g for g, _ in grouped.values()], [p for _, p in grouped.values()], config,
                       args.seed, jitter)
@@ -336,6 +336,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="model file to write")
     p.add_argument("--steps", type=int, default=gp.GPConfig.steps, help="Adam steps of the GP fit")
     p.add_argument("--inducing", type=int, default=gp.GPConfig.num_inducing, help="inducing points")
+    p.add_argument("--selection", choices=("lcb", "probability"), default=gp.GPConfig.selection,
+                   help="rule for the best candidate, stored with the model ('probability' is the paper's)")
     label_jitter.add_arguments(p)
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(run=cmd_fit)

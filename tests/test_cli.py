@@ -105,6 +105,9 @@ def test_fit_writes_a_loadable_model(fitted, vae):
     assert meta["n_codes"] == 4 * per_label and model.opening.codes.shape == (8, TINY.latent_dim)  # --inducing 8
     # The opening regressor was fitted on the two positives (35 px each): it predicts their opening.
     assert float(np.exp(model.opening.log_mean)) == pytest.approx(35.0, rel=1e-5)
+    # The selection rule it was fitted with comes back with it.
+    assert model.gp_config.selection == meta["gp_config"]["selection"] == "lcb"
+    assert model.gp_config.num_inducing == 8
 
 
 def test_fit_errors(fitted, vae, tmp_path, capsys):
