@@ -1,8 +1,9 @@
 """LGPS end to end: fit the preference model from labeled scenes, select a grasp on a new scene.
 
 ``select(scene, model)`` runs the candidate generator (OpenCV, on the host) and then one
-jit-compiled function of arrays: patches -> latent codes -> GP scores -> argmax -> opening from the
-GP regressor -> grasp height from the depth image.
+jit-compiled function of arrays: patches -> latent codes -> GP scores -> the best candidate by
+``GPConfig.selection`` (default: the highest lower confidence bound, latent mean - 2 sd) -> opening
+from the GP regressor -> grasp height from the depth image.
 """
 
 from __future__ import annotations
