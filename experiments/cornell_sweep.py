@@ -145,8 +145,7 @@ def main(argv=None, prog: str | None = None):
     ap.add_argument("--kernel", choices=("rbf", "matern52"), default=gp.GPConfig.kernel)
     ap.add_argument("--lengthscale", type=float, default=gp.GPConfig.lengthscale,
                     help="initial lengthscale, x the labels' mean pairwise distance")
-    ap.add_argument("--selection", choices=("lcb", "probability"), default=gp.GPConfig.selection,
-                    help="LGPS's rule for the best candidate (gp.GPConfig.selection; 'probability' is the paper's)")
+    gp.add_selection_argument(ap)
     ap.add_argument("--loop", choices=("lgps", "all", "none"), default="lgps",
                     help="which methods also run as a Python loop for the speed ratio")
     ap.add_argument("--methods", default="LGPS,Ours-LR,random")

@@ -34,7 +34,7 @@ import numpy as np
 import tqdm
 
 from experiments._common import REPO, experiment_encoder, machine_info
-from lgps_jax import label_jitter
+from lgps_jax import gp, label_jitter
 from lgps_jax.demo import (METHODS, DemoConfig, auto_backend, contact_sheet, default_vae, run_trial, summary,
                            table)
 
@@ -79,8 +79,7 @@ def main(argv=None) -> dict:
     ap.add_argument("--hyperparameters", choices=("shared", "ard", "fixed"), default=DemoConfig.gp.hyperparameters,
                     help="kernel hyperparameters the GP fit learns (gp.GPConfig.hyperparameters; "
                          "default: lgps_jax.demo.DemoConfig's)")
-    ap.add_argument("--selection", choices=("lcb", "probability"), default=DemoConfig.gp.selection,
-                    help="LGPS's rule for the best candidate (gp.GPConfig.selection; 'probability' is the paper's)")
+    gp.add_selection_argument(ap, DemoConfig.gp.selection)
     label_jitter.add_arguments(ap, DemoConfig.label_jitter)
     ap.add_argument("--backend", choices=("auto", "c", "mjx"), default="auto")
     ap.add_argument("--out", type=Path, default=REPO / "experiments" / "results")

@@ -87,8 +87,7 @@ def main(argv=None) -> dict:
     ap.add_argument("--max-budget", type=int, default=None,
                     help="stepped offline budgets stop here (default: the smallest pool); the whole pool is always run")
     ap.add_argument("--gp-steps", type=int, default=gp.GPConfig.steps)
-    ap.add_argument("--selection", choices=("lcb", "probability"), default=gp.GPConfig.selection,
-                    help="LGPS's rule for the best candidate (gp.GPConfig.selection; 'probability' is the paper's)")
+    gp.add_selection_argument(ap)
     ap.add_argument("--refit-steps", type=int, default=online.OnlineConfig.refit_steps)
     ap.add_argument("--online-hyperparameters", choices=("fixed", "shared", "ard"),
                     default=online.OnlineConfig.gp.hyperparameters,

@@ -93,8 +93,7 @@ def main(argv=None):
     ap.add_argument("--once", action="store_true", help="time the first (compiling) call only; no repeat")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--gp-steps", type=int, default=gp.GPConfig.steps)
-    ap.add_argument("--selection", choices=("lcb", "probability"), default=gp.GPConfig.selection,
-                    help="LGPS's rule for the best candidate (gp.GPConfig.selection; 'probability' is the paper's)")
+    gp.add_selection_argument(ap)
     ap.add_argument("--out", default=str(REPO / "experiments" / "results"))
     ap.add_argument("--tag", default="sim")
     label_jitter.add_arguments(ap)

@@ -336,8 +336,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="model file to write")
     p.add_argument("--steps", type=int, default=gp.GPConfig.steps, help="Adam steps of the GP fit")
     p.add_argument("--inducing", type=int, default=gp.GPConfig.num_inducing, help="inducing points")
-    p.add_argument("--selection", choices=("lcb", "probability"), default=gp.GPConfig.selection,
-                   help="rule for the best candidate, stored with the model ('probability' is the paper's)")
+    gp.add_selection_argument(p)  # stored with the model
     label_jitter.add_arguments(p)
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(run=cmd_fit)

@@ -24,6 +24,7 @@ form with the same masking (subset of regressors on M of the positives: exact up
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 from functools import partial
 from typing import Literal
@@ -290,17 +291,32 @@ def predict(model: PreferenceGP, codes: jax.Array) -> tuple[jax.Array, jax.Array
     return prob, mean, variance
 
 
-def selection_scores(model: PreferenceGP, codes: jax.Array, config: GPConfig = GPConfig()) -> jax.Array:
-    """The key ``(M,)`` by which the best of the codes ``(M, D)`` is chosen (``config.selection``).
+SELECTION_RULES = ("lcb", "probability")
+
+
+def selection_key(prob: jax.Array, mean: jax.Array, variance: jax.Array, config: GPConfig = GPConfig()) -> jax.Array:
+    """The key ``(M,)`` by which the best candidate is chosen (``config.selection``), from
+    :func:`predict`'s ``(M,)`` outputs, for callers that have them already.
 
     Without labels every code gets the same key, so the choice is uniformly random.
     """
-    prob, mean, variance = predict(model, codes)
     if config.selection == "probability":
         return prob
     if config.selection == "lcb":
         return mean - config.lcb_sd * jnp.sqrt(variance)
-    raise ValueError(f"GPConfig.selection {config.selection!r}; expected 'lcb' or 'probability'")
+    raise ValueError(f"GPConfig.selection {config.selection!r}; expected one of {SELECTION_RULES}")
+
+
+def selection_scores(model: PreferenceGP, codes: jax.Array, config: GPConfig = GPConfig()) -> jax.Array:
+    """:func:`selection_key` of the codes ``(M, D)``: ``(M,)``."""
+    return selection_key(*predict(model, codes), config)
+
+
+def add_selection_argument(parser: argparse.ArgumentParser, default: str = GPConfig.selection) -> None:
+    """``--selection lcb|probability``: ``GPConfig.selection`` for a script or command."""
+    parser.add_argument("--selection", choices=SELECTION_RULES, default=default,
+                        help=f"rule for the best candidate (GPConfig.selection; default {default}; "
+                             "'probability' is the paper's)")
 
 
 @jax.jit

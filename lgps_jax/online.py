@@ -245,11 +245,11 @@ def _session(p, stream, tests, key, active, config: OnlineConfig):
         valid = p["cand_mask"][s]
         live = (scene >= 0) & valid.any()
         codes = p["cand_codes"][s]
-        _, mean, var = gp.predict(model, codes)
+        prob, mean, var = gp.predict(model, codes)
         widths = gp.predict_opening(opening, codes)
         grasps = jnp.concatenate([p["cand_poses"][s], widths[:, None], jnp.full((codes.shape[0], 1), DEFAULT_HEIGHT)], 1)
         right = jax.vmap(rectangle_match, in_axes=(0, None, None))(grasps, p["positives"][s], p["positives_mask"][s])
-        index = choose(gp.selection_scores(model, codes, gcfg), valid, k_choose)
+        index = choose(gp.selection_key(prob, mean, var, gcfg), valid, k_choose)
         wrong = live & ~right[index]
         before = count
         buf, count = push(buf, count, wrong, codes[index], 0.0, widths[index])

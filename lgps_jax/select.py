@@ -108,8 +108,8 @@ def select_arrays(model: LGPSModel, image7: jax.Array, depth: jax.Array, candida
     ``candidates (N, 3)`` may be padded; ``valid (N,)`` marks the real ones.
     """
     codes = model.encoder(image7, candidates)
-    scores, _, _ = gp.predict(model.classifier, codes)
-    index = choose(gp.selection_scores(model.classifier, codes, model.gp_config), valid, key)
+    scores, mean, variance = gp.predict(model.classifier, codes)
+    index = choose(gp.selection_key(scores, mean, variance, model.gp_config), valid, key)
     width = gp.predict_opening(model.opening, codes[index][None])[0]
     grasp = jnp.concatenate([candidates[index], jnp.stack([width, jnp.asarray(DEFAULT_HEIGHT, width.dtype)])])
     return grasp, grasp_height(depth, grasp), index, scores
