@@ -3,6 +3,8 @@
     python -m experiments.baselines_sweep                                     # all methods, default steps
     python -m experiments.baselines_sweep --pack .carry/cornell01.npz --candidates .carry/cornell_candidates.npz
     python -m experiments.baselines_sweep --tiny                              # CPU smoke run (< 3 min)
+    python -m experiments.baselines_sweep --pack .carry/simds.npz --candidates .carry/sim_candidates.npz \
+        --budget-step 4 --budgets 4,24,96,all --methods GG-CNN,GR-ConvNet  # the simulated set (sim_sweep.py's draws)
 
 Protocol, splits and label draws are those of ``experiments/cornell_sweep.py``: the problem comes from
 ``lgps_jax.sweep.build_problem`` with the same seed and replicates (dummy codes: only the indices are
@@ -136,7 +138,7 @@ def dummy_problem(scenes, candidates, budgets, replicates: int, seed: int):
 
 
 def lgps_sweep_budgets(scenes, replicates: int, seed: int, step: int = 10) -> list[int]:
-    """The budget list ``experiments/cornell_sweep.py`` uses with its defaults (``--budget-step 10``)."""
+    """The budget list of ``experiments/cornell_sweep.py`` (``step`` 10) or ``sim_sweep.py`` (4) with their defaults."""
     pool = label_pool(scenes, np.arange(len(scenes)))
     smallest = min(int(np.isin(pool.scene_index, object_split(scenes, seed + r).pool_indices).sum())
                    for r in range(replicates))
@@ -255,6 +257,8 @@ def main(argv=None):
     ap.add_argument("--budgets", default=None, help="default 0,10,20,40,80,160,320,all (0,10 with --tiny)")
     ap.add_argument("--methods", default=",".join(METHODS))
     ap.add_argument("--seed", type=int, default=0, help="split / draw seed, as cornell_sweep.py's --seed")
+    ap.add_argument("--budget-step", type=int, default=10,
+                    help="the LGPS sweep whose draws these must equal: cornell_sweep.py's 10, sim_sweep.py's 4")
     ap.add_argument("--vmap", choices=("on", "off"), default="off",
                     help="vmap the runs of a method (slower on CPU and GPU alike, see BaselineConfig.vmap_runs)")
     ap.add_argument("--tiny", action="store_true", help="tiny networks, a few steps, 2 budgets, 1 replicate")
@@ -280,11 +284,13 @@ def main(argv=None):
     candidates = scene_candidates(scenes, args.candidates, args.root)
     pool = label_pool(scenes, np.arange(len(scenes)))
     problem = dummy_problem(scenes, candidates, budgets, replicates, args.seed)
-    lgps_problem = dummy_problem(scenes, candidates, lgps_sweep_budgets(scenes, replicates, args.seed), replicates,
-                                 args.seed)
+    lgps_problem = dummy_problem(scenes, candidates, lgps_sweep_budgets(scenes, replicates, args.seed, args.budget_step),
+                                 replicates, args.seed)
     draws_match = same_draws(problem, lgps_problem)
     if not draws_match:
-        raise SystemExit("baselines_sweep: label draws differ from cornell_sweep.py's for the shared budgets")
+        raise SystemExit(f"baselines_sweep: label draws differ from the LGPS sweep's (budgets every {args.budget_step}) "
+                         f"for the shared budgets, or no budget is shared; expected --budget-step 10 for Cornell, 4 for "
+                         f"the simulated set")
     load_seconds = time.perf_counter() - t0
     print(f"{len(scenes)} scenes, {len(pool.grasps)} labels, budgets {[budget_key(problem, b) for b in range(len(budgets))]}, "
           f"{replicates} replicates x {problem.test_scenes.shape[1]} test scenes; draws match cornell_sweep: "

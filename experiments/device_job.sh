@@ -11,6 +11,7 @@
 #       BENCH=1 first times GR-ConvNet's step (float32 vs bf16, ...) -> bench/baselines_bench_gpu.json;
 #       GR_DTYPE=float32|bfloat16 is GR-ConvNet's convolution arithmetic in the sweep (GG-CNN's stays float32);
 #       GR_DTYPE=auto (with BENCH=1) takes bfloat16 where the bench just timed its step >= 1.2x faster.
+#       SET=sim runs them on the simulated scenes (sim_sweep.py's draws) -> sweep_sim/ instead of sweep/.
 #
 # JOB_S (seconds per job of a method, measured on the GPU named; see baselines_gpu_lanes.sh) defaults
 # by the card; GG / GR set the step caps (the sweep's GPU step counts: 10,000 and 5,000).
@@ -46,9 +47,14 @@ print('bfloat16' if r >= 1.2 else 'float32')" "$res/bench/baselines_bench_gpu.js
       *H200*) default_s="GG-CNN=330 GR-ConvNet=290 Ours-CNN=100" ;;
       *) default_s="GG-CNN=420 GR-ConvNet=380 Ours-CNN=100" ;;
     esac
-    PACK=.carry/cornell01.npz CANDS=.carry/cornell_candidates.npz OUT="$res/sweep" LANES="${LANES:-1}" \
+    case "${SET:-cornell}" in  # pack, candidates, the LGPS sweep's budget step, results folder
+      cornell) set -- .carry/cornell01.npz .carry/cornell_candidates.npz 10 sweep ;;
+      sim) set -- .carry/simds.npz .carry/sim_candidates.npz 4 sweep_sim ;;
+      *) echo "SET=$SET: expected cornell or sim" >&2; exit 2 ;;
+    esac
+    PACK=$1 CANDS=$2 OUT="$res/$4" LANES="${LANES:-1}" \
       DEADLINE_S=$(( ${LIMIT:-560} - ($(date +%s) - t0) - 15 )) JOB_S="${JOB_S:-$default_s}" JOBS="${JOBS:?method:budgets ...}" \
-      EXTRA="--steps GG-CNN=${GG:-10000},GR-ConvNet=${GR:-5000} --patience 1000 --compute-dtype GR-ConvNet=${GR_DTYPE:-float32}" \
+      EXTRA="--steps GG-CNN=${GG:-10000},GR-ConvNet=${GR:-5000} --patience 1000 --compute-dtype GR-ConvNet=${GR_DTYPE:-float32} --budget-step $3" \
       bash experiments/baselines_gpu_lanes.sh ;;
   *) echo "JOB=$JOB: expected sim-vae or baselines" >&2; exit 2 ;;
 esac

@@ -2,6 +2,7 @@
 
     python experiments/make_sim_dataset.py /tmp/simds            # 91 scenes, 49 s
     python -m experiments.sim_sweep --root /tmp/simds [--vae PATH | --tiny] [--budgets 0 4 8 24 48 96 all] [--once]
+    python -m experiments.sim_sweep --root /tmp/simds --add-baselines DIR   # GG-CNN / GR-ConvNet rows
 
 Same protocol, methods and output formats as ``experiments/cornell_sweep.py`` (one test scene per
 object, 5 replicates, budgets 0, 4, 8, ... and the whole pool; every fit of a method in one
@@ -16,6 +17,11 @@ part rule (``on_rule``: the grasp centre on a part the category's rule allows, w
 ``DemoConfig.part_tolerance`` px of its mask). Writes ``sim_sweep.json`` ({method: {budget:
 {mean, std, scores, n_labels, part_rule_mean, part_rule_std}}} + _meta), ``sim_predictions.jsonl``
 (cornell_predictions' fields + ``on_rule``, ``part``) and ``sim_sweep.png``.
+
+``--add-baselines DIR`` puts a ``baselines_sweep.py --pack simds.npz --budget-step 4`` run (trained on
+the GPU, ``experiments/device_job.sh`` with ``SET=sim``; DIR holds its merged ``baselines_sweep.json``
+and ``baselines_predictions.jsonl``) into these files, judged by the part rule too, without rerunning
+the other methods; its test scenes must be this sweep's.
 Paper on its real dataset: 74% @24 labels, 93.57% @96; GR-ConvNet 75% @300, GG-CNN 60%.
 """
 
@@ -78,6 +84,47 @@ def plot(summary: dict, path: Path, title: str) -> None:
     finish_percent_plot(fig, ax, path, "number of labels", "test scenes right (%)", title)
 
 
+def add_baselines(folder: Path, out: Path, tag: str, scenes) -> dict:
+    """Adds the methods of a baselines sweep in ``folder`` to ``out/{tag}_sweep.json``, its predictions
+    and its plot, each prediction judged by the part rule as well; returns the new summary."""
+    file, lines_file = out / f"{tag}_sweep.json", out / f"{tag}_predictions.jsonl"
+    theirs = json.loads((folder / "baselines_sweep.json").read_text())
+    their_meta = theirs.pop("_meta")
+    summary = json.loads(file.read_text())
+    meta = summary.pop("_meta")
+    if their_meta["test_scenes"] != meta["test_scenes"]:
+        raise SystemExit(f"{folder / 'baselines_sweep.json'}: its test scenes are not those of {file} "
+                         "(expected a baselines_sweep.py run on the same dataset with the same --seed/--replicates)")
+    index = {s.scene_id: i for i, s in enumerate(scenes)}
+    tol = DemoConfig().part_tolerance
+    judged, hits = [], {}
+    for line in (folder / "baselines_predictions.jsonl").read_text().splitlines():
+        row = json.loads(line)
+        parts, scene_meta = scene_parts(scenes[index[row["scene"]]])
+        grasp = np.array([[row[k] for k in ("x", "y", "theta", "width", "height")]], np.float32)
+        ok, part = on_rule(grasp, parts, scene_meta, tol)
+        row.update(on_rule=bool(ok[0]), part=int(part[0]))
+        judged.append(json.dumps(row) + "\n")
+        hits.setdefault((row["method"], row["budget"]), {}).setdefault(row["replicate"], []).append(row["on_rule"])
+    for method, rows in theirs.items():
+        for budget, row in rows.items():
+            per_rep = np.array([np.mean(v) for _, v in sorted(hits[method, budget].items())]) * 100
+            row.update(part_rule_mean=float(per_rep.mean()), part_rule_std=float(per_rep.std()))
+    kept = [line for line in lines_file.read_text().splitlines(True) if json.loads(line)["method"] not in theirs]
+    lines_file.write_text("".join(kept + judged))
+    summary.update(theirs)
+    kept_meta = ("budgets", "merged_from", "timings", "configs", "machine", "tiny")
+    meta["baselines"] = {"from": str(folder), **{k: their_meta[k] for k in kept_meta if k in their_meta}}
+    file.write_text(json.dumps({**summary, "_meta": meta}, indent=1))
+    shape = np.shape(meta["test_scenes"])
+    plot(summary, out / f"{tag}_sweep.png", f"simulated dataset: {shape[1]} test scenes (one per object), "
+         f"{shape[0]} replicates, VAE {Path(meta['vae']).name}")
+    for method, rows in theirs.items():
+        print(f"{method:10s} (rectangle %, part rule %) "
+              f"{ {k: (round(v['mean'], 1), round(v['part_rule_mean'], 1)) for k, v in rows.items()} }")
+    return summary
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--root", required=True, help="a dataset written by experiments/make_sim_dataset.py")
@@ -96,10 +143,14 @@ def main(argv=None):
     gp.add_selection_argument(ap)
     ap.add_argument("--out", default=str(REPO / "experiments" / "results"))
     ap.add_argument("--tag", default="sim")
+    ap.add_argument("--add-baselines", default=None, metavar="DIR",
+                    help="add a baselines_sweep.py run's methods (DIR: its results) to the results in --out")
     label_jitter.add_arguments(ap)
     args = ap.parse_args(argv)
 
     scenes = load_scenes(args.root)
+    if args.add_baselines:
+        return add_baselines(Path(args.add_baselines), Path(args.out), args.tag, scenes)
     meta = [scene_parts(s) for s in scenes]
     camera = sim_camera(scenes)
     candidates = scene_candidates(scenes, args.candidates, args.root)

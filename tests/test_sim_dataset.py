@@ -80,3 +80,45 @@ def test_numbering_and_spread():
     assert views_per_object(28, 91) == [4] * 7 + [3] * 21
     with pytest.raises(ValueError, match="at least one view per object"):
         views_per_object(28, 10)
+
+
+def test_baselines_join_the_sim_sweep_judged_by_the_part_rule(tiny, tmp_path):
+    """A baselines run added to the sim sweep's results: each choice judged by the part rule, the
+    per-replicate mean as for the sweep's own methods, its earlier lines replaced, other methods kept."""
+    from experiments.sim_sweep import add_baselines
+
+    root, ids, _ = tiny
+    scenes = load_cornell(root)
+    test_scenes = [[0, 2], [1, 2]]  # (R, T) scene indices
+    sweep, base = tmp_path / "sweep", tmp_path / "base"
+    sweep.mkdir(), base.mkdir()
+    lgps_line = json.dumps({"method": "LGPS", "budget": "4", "replicate": 0, "scene": ids[0]}) + "\n"
+    (sweep / "sim_predictions.jsonl").write_text(lgps_line + json.dumps({"method": "GG-CNN", "old": True}) + "\n")
+    (sweep / "sim_sweep.json").write_text(json.dumps({"LGPS": {"4": {"mean": 50.0, "std": 0.0, "n_labels": [4, 4],
+                                                                            "part_rule_mean": 50.0, "part_rule_std": 0.0}},
+                                                      "_meta": {"test_scenes": test_scenes, "vae": "v.msgpack"}}))
+    # replicate 0 picks a positive on both scenes, replicate 1 a negative on its first scene only
+    picks = {(0, 0): scenes[0].positives[0], (0, 1): scenes[2].positives[0],
+             (1, 0): scenes[1].negatives[0], (1, 1): scenes[2].positives[0]}
+    lines = [json.dumps({"method": "GG-CNN", "budget": "4", "n_labels": 4, "replicate": r,
+                         "scene": ids[test_scenes[r][t]], **dict(zip(("x", "y", "theta", "width", "height"),
+                                                                     map(float, g))), "correct": True})
+             for (r, t), g in picks.items()]
+    (base / "baselines_predictions.jsonl").write_text("\n".join(lines) + "\n")
+    (base / "baselines_sweep.json").write_text(json.dumps({
+        "GG-CNN": {"4": {"mean": 100.0, "std": 0.0, "n_labels": [4, 4]}},
+        "_meta": {"test_scenes": test_scenes, "budgets": ["4"], "machine": {"backend": "gpu"}}}))
+
+    summary = add_baselines(base, sweep, "sim", scenes)
+    assert summary["GG-CNN"]["4"]["part_rule_mean"] == pytest.approx(75.0)  # replicates 100 % and 50 %
+    assert summary["GG-CNN"]["4"]["part_rule_std"] == pytest.approx(25.0)
+    stored = json.loads((sweep / "sim_sweep.json").read_text())
+    assert stored["LGPS"]["4"]["mean"] == 50.0 and stored["_meta"]["baselines"]["machine"] == {"backend": "gpu"}
+    rows = [json.loads(line) for line in (sweep / "sim_predictions.jsonl").read_text().splitlines()]
+    assert rows[0] == json.loads(lgps_line) and not any(r.get("old") for r in rows)
+    assert [r["on_rule"] for r in rows[1:]] == [True, True, False, True]
+    assert (sweep / "sim_sweep.png").stat().st_size > 0
+
+    (base / "baselines_sweep.json").write_text(json.dumps({"GG-CNN": {}, "_meta": {"test_scenes": [[0, 1], [1, 2]]}}))
+    with pytest.raises(SystemExit, match="test scenes are not those of"):
+        add_baselines(base, sweep, "sim", scenes)
