@@ -42,5 +42,7 @@ wait
 rm -r "$OUT/.claimed"
 done_dirs=$(for d in "$OUT"/bs_*; do [ -s "$d/baselines_sweep.json" ] && echo "$d"; done)
 if [ -z "$done_dirs" ]; then echo "no job finished before the deadline; see $OUT/bs_*/log.txt" >&2; exit 1; fi
-[ -f experiments/results/cornell_sweep.json ] && mkdir -p "$OUT/merged" && cp experiments/results/cornell_sweep.json "$OUT/merged/"
+# LGPS's curve in the merged plot, for Cornell packs only (LGPS_CURVE=none: another dataset's sweep).
+lgps_curve=${LGPS_CURVE:-experiments/results/cornell_sweep.json}
+[ -f "$lgps_curve" ] && mkdir -p "$OUT/merged" && cp "$lgps_curve" "$OUT/merged/cornell_sweep.json"
 python -m experiments.baselines_sweep --merge $done_dirs --out "$OUT/merged"

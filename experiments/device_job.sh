@@ -49,7 +49,7 @@ print('bfloat16' if r >= 1.2 else 'float32')" "$res/bench/baselines_bench_gpu.js
     esac
     case "${SET:-cornell}" in  # pack, candidates, the LGPS sweep's budget step, results folder
       cornell) set -- .carry/cornell01.npz .carry/cornell_candidates.npz 10 sweep ;;
-      sim) set -- .carry/simds.npz .carry/sim_candidates.npz 4 sweep_sim ;;
+      sim) set -- .carry/simds.npz .carry/sim_candidates.npz 4 sweep_sim; export LGPS_CURVE=none ;;
       *) echo "SET=$SET: expected cornell or sim" >&2; exit 2 ;;
     esac
     PACK=$1 CANDS=$2 OUT="$res/$4" LANES="${LANES:-1}" \
