@@ -84,6 +84,12 @@ def plot(summary: dict, path: Path, title: str) -> None:
     finish_percent_plot(fig, ax, path, "number of labels", "test scenes right (%)", title)
 
 
+def plot_title(test_scenes_shape: tuple[int, int], vae: str) -> str:
+    """The plot's title from the test scenes ``(R, T)`` and the VAE's path."""
+    reps, tests = test_scenes_shape
+    return f"simulated dataset: {tests} test scenes (one per object), {reps} replicates, VAE {Path(vae).name}"
+
+
 def add_baselines(folder: Path, out: Path, tag: str, scenes) -> dict:
     """Adds the methods of a baselines sweep in ``folder`` to ``out/{tag}_sweep.json``, its predictions
     and its plot, each prediction judged by the part rule as well; returns the new summary."""
@@ -95,12 +101,14 @@ def add_baselines(folder: Path, out: Path, tag: str, scenes) -> dict:
     if their_meta["test_scenes"] != meta["test_scenes"]:
         raise SystemExit(f"{folder / 'baselines_sweep.json'}: its test scenes are not those of {file} "
                          "(expected a baselines_sweep.py run on the same dataset with the same --seed/--replicates)")
-    index = {s.scene_id: i for i, s in enumerate(scenes)}
+    by_id = {s.scene_id: s for s in scenes}
     tol = DemoConfig().part_tolerance
-    judged, hits = [], {}
+    judged, hits, parts_of = [], {}, {}
     for line in (folder / "baselines_predictions.jsonl").read_text().splitlines():
         row = json.loads(line)
-        parts, scene_meta = scene_parts(scenes[index[row["scene"]]])
+        if row["scene"] not in parts_of:  # each test scene's part image is read once, not once per run
+            parts_of[row["scene"]] = scene_parts(by_id[row["scene"]])
+        parts, scene_meta = parts_of[row["scene"]]
         grasp = np.array([[row[k] for k in ("x", "y", "theta", "width", "height")]], np.float32)
         ok, part = on_rule(grasp, parts, scene_meta, tol)
         row.update(on_rule=bool(ok[0]), part=int(part[0]))
@@ -116,9 +124,7 @@ def add_baselines(folder: Path, out: Path, tag: str, scenes) -> dict:
     kept_meta = ("budgets", "merged_from", "timings", "configs", "machine", "tiny")
     meta["baselines"] = {"from": str(folder), **{k: their_meta[k] for k in kept_meta if k in their_meta}}
     file.write_text(json.dumps({**summary, "_meta": meta}, indent=1))
-    shape = np.shape(meta["test_scenes"])
-    plot(summary, out / f"{tag}_sweep.png", f"simulated dataset: {shape[1]} test scenes (one per object), "
-         f"{shape[0]} replicates, VAE {Path(meta['vae']).name}")
+    plot(summary, out / f"{tag}_sweep.png", plot_title(np.shape(meta["test_scenes"]), meta["vae"]))
     for method, rows in theirs.items():
         print(f"{method:10s} (rectangle %, part rule %) "
               f"{ {k: (round(v['mean'], 1), round(v['part_rule_mean'], 1)) for k, v in rows.items()} }")
@@ -202,8 +208,7 @@ def main(argv=None):
     write_predictions(out / f"{args.tag}_predictions.jsonl", problem, results, [sc.scene_id for sc in scenes],
                       lambda name, b, r, t: {"on_rule": bool(rule_ok[name][b, r, t]),
                                              "part": int(rule_part[name][b, r, t])})
-    plot(summary, out / f"{args.tag}_sweep.png", f"simulated dataset: {problem.test_scenes.shape[1]} test scenes "
-         f"(one per object), {problem.test_scenes.shape[0]} replicates, VAE {Path(vae).name}")
+    plot(summary, out / f"{args.tag}_sweep.png", plot_title(problem.test_scenes.shape, vae))
     return payload
 
 
