@@ -293,8 +293,8 @@ def main(argv=None):
                          f"the simulated set")
     load_seconds = time.perf_counter() - t0
     print(f"{len(scenes)} scenes, {len(pool.grasps)} labels, budgets {[budget_key(problem, b) for b in range(len(budgets))]}, "
-          f"{replicates} replicates x {problem.test_scenes.shape[1]} test scenes; draws match cornell_sweep: "
-          f"{draws_match}; {jax.default_backend()} ({load_seconds:.1f} s to load)", flush=True)
+          f"{replicates} replicates x {problem.test_scenes.shape[1]} test scenes; the LGPS sweep's label draws "
+          f"(budget step {args.budget_step}); {jax.default_backend()} ({load_seconds:.1f} s to load)", flush=True)
 
     summary, results, timings = {}, {}, {}
     for name in methods:
