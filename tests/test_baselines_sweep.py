@@ -1,6 +1,7 @@
 """Merging baselines-sweep results that ran side by side (one GPU process per method and budgets)."""
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -69,3 +70,18 @@ def test_steps_name_any_network_and_only_typos_fail():
     assert parse_dtypes("GR-ConvNet=bfloat16", ["GG-CNN", "GR-ConvNet"]) == {"GG-CNN": "float32", "GR-ConvNet": "bfloat16"}
     with pytest.raises(SystemExit, match="expected float32 or bfloat16"):
         parse_dtypes("GR-ConvNet=fp16", ["GR-ConvNet"])
+
+
+def test_the_committed_sim_sweep_carries_the_committed_baseline_jobs(tmp_path):
+    """sim_sweep.json's GG-CNN and GR-ConvNet rows are the merge of the job folders committed beside it."""
+    results = Path(__file__).resolve().parents[1] / "experiments" / "results"
+    merged = merge_folders(sorted((results / "sim_baselines_jobs").glob("bs_*")), tmp_path / "merged")
+    sweep = json.loads((results / "sim_sweep.json").read_text())
+    predictions = [json.loads(line) for line in (results / "sim_predictions.jsonl").read_text().splitlines()]
+    n_test = len(sweep["_meta"]["test_scenes"][0])
+    for method in ("GG-CNN", "GR-ConvNet"):
+        assert list(sweep[method]) == list(merged[method])
+        for budget, row in merged[method].items():
+            assert sweep[method][budget]["scores"] == row["scores"]
+            assert sweep[method][budget]["n_labels"] == sweep["LGPS"][budget]["n_labels"]
+            assert sum(p["method"] == method and p["budget"] == budget for p in predictions) == 5 * n_test
