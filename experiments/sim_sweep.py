@@ -65,7 +65,7 @@ def on_rule(grasps: np.ndarray, parts: np.ndarray, meta: dict, tolerance: float)
 
 
 def plot(summary: dict, path: Path, title: str) -> None:
-    """Rectangle metric (solid) and part rule (dashed) per method against the number of labels."""
+    """Rectangle metric (solid, +- std band) and part rule (dashed) per method against the number of labels."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -77,8 +77,11 @@ def plot(summary: dict, path: Path, title: str) -> None:
         for key, style in (("", "-"), ("part_rule_", "--")):
             mean = np.array([v[f"{key}mean"] for v in per_budget.values()])
             std = np.array([v[f"{key}std"] for v in per_budget.values()])
-            ax.plot(xs, mean, style, color=colour, lw=1.6, label=f"{name} ({'part rule' if key else 'rectangle'})")
-            ax.fill_between(xs, mean - std, mean + std, color=colour, alpha=0.1)
+            # Markers show where a sparsely run method (the baselines' few budgets) was measured.
+            ax.plot(xs, mean, style, color=colour, lw=1.6, marker="o" if len(xs) <= 8 else None, ms=3.5,
+                    label=f"{name} ({'part rule' if key else 'rectangle'})")
+            if not key:  # one band per method keeps five methods readable
+                ax.fill_between(xs, mean - std, mean + std, color=colour, alpha=0.1)
     for marker, (name, pts) in zip("o^s", PAPER.items()):
         ax.scatter(*zip(*pts), marker=marker, color="k", zorder=5, s=28, label=name)
     finish_percent_plot(fig, ax, path, "number of labels", "test scenes right (%)", title)
