@@ -3,6 +3,7 @@
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from experiments.baselines_sweep import STEPS, TINY_STEPS, merge_folders, parse_dtypes, parse_steps
@@ -78,10 +79,10 @@ def test_the_committed_sim_sweep_carries_the_committed_baseline_jobs(tmp_path):
     merged = merge_folders(sorted((results / "sim_baselines_jobs").glob("bs_*")), tmp_path / "merged")
     sweep = json.loads((results / "sim_sweep.json").read_text())
     predictions = [json.loads(line) for line in (results / "sim_predictions.jsonl").read_text().splitlines()]
-    n_test = len(sweep["_meta"]["test_scenes"][0])
+    n_predictions = np.size(sweep["_meta"]["test_scenes"])  # replicates x test scenes
     for method in ("GG-CNN", "GR-ConvNet"):
         assert list(sweep[method]) == list(merged[method])
         for budget, row in merged[method].items():
             assert sweep[method][budget]["scores"] == row["scores"]
             assert sweep[method][budget]["n_labels"] == sweep["LGPS"][budget]["n_labels"]
-            assert sum(p["method"] == method and p["budget"] == budget for p in predictions) == 5 * n_test
+            assert sum(p["method"] == method and p["budget"] == budget for p in predictions) == n_predictions
