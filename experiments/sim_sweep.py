@@ -87,6 +87,17 @@ def plot(summary: dict, path: Path, title: str) -> None:
     finish_percent_plot(fig, ax, path, "number of labels", "test scenes right (%)", title)
 
 
+def part_rule_stats(per_replicate: np.ndarray) -> dict:
+    """``part_rule_mean`` / ``part_rule_std`` of one cell from its per-replicate % on an allowed part ``(R,)``."""
+    return {"part_rule_mean": float(per_replicate.mean()), "part_rule_std": float(per_replicate.std())}
+
+
+def figures(rows: dict, budgets=None) -> dict:
+    """``{budget: (rectangle %, part rule %)}`` of a method's cells, rounded for the log."""
+    return {k: (round(v["mean"], 1), round(v["part_rule_mean"], 1)) for k, v in rows.items()
+            if budgets is None or k in budgets}
+
+
 def plot_title(test_scenes_shape: tuple[int, int], vae: str) -> str:
     """The plot's title from the test scenes ``(R, T)`` and the VAE's path."""
     reps, tests = test_scenes_shape
@@ -119,8 +130,7 @@ def add_baselines(folder: Path, out: Path, tag: str, scenes) -> dict:
         hits.setdefault((row["method"], row["budget"]), {}).setdefault(row["replicate"], []).append(row["on_rule"])
     for method, rows in theirs.items():
         for budget, row in rows.items():
-            per_rep = np.array([np.mean(v) for _, v in sorted(hits[method, budget].items())]) * 100
-            row.update(part_rule_mean=float(per_rep.mean()), part_rule_std=float(per_rep.std()))
+            row.update(part_rule_stats(np.array([np.mean(v) for _, v in sorted(hits[method, budget].items())]) * 100))
     kept = [line for line in lines_file.read_text().splitlines(True) if json.loads(line)["method"] not in theirs]
     lines_file.write_text("".join(kept + judged))
     summary.update(theirs)
@@ -129,8 +139,7 @@ def add_baselines(folder: Path, out: Path, tag: str, scenes) -> dict:
     file.write_text(json.dumps({**summary, "_meta": meta}, indent=1))
     plot(summary, out / f"{tag}_sweep.png", plot_title(np.shape(meta["test_scenes"]), meta["vae"]))
     for method, rows in theirs.items():
-        print(f"{method:10s} (rectangle %, part rule %) "
-              f"{ {k: (round(v['mean'], 1), round(v['part_rule_mean'], 1)) for k, v in rows.items()} }")
+        print(f"{method:10s} (rectangle %, part rule %) {figures(rows)}")
     return summary
 
 
@@ -191,11 +200,9 @@ def main(argv=None):
                 ok[:, r, t], part[:, r, t] = on_rule(result.grasps[:, r, t], *meta[s], tol)
         summary[name] = summarise(problem, result)
         for b, key in enumerate(summary[name]):
-            per_rep = ok[b].mean(axis=1) * 100
-            summary[name][key].update(part_rule_mean=float(per_rep.mean()), part_rule_std=float(per_rep.std()))
+            summary[name][key].update(part_rule_stats(ok[b].mean(axis=1) * 100))
         results[name], rule_ok[name], rule_part[name] = result, ok, part
-        row = {k: (round(v["mean"], 1), round(v["part_rule_mean"], 1)) for k, v in summary[name].items()
-               if k in ("0", "4", "8", "24", "48", "96", "all")}
+        row = figures(summary[name], ("0", "4", "8", "24", "48", "96", "all"))
         print(f"{name:8s} (rectangle %, part rule %) {row}  sweep {steady:.2f}s", flush=True)
 
     out = Path(args.out)
