@@ -1,39 +1,16 @@
-"""Latent codes of many grasps over many scenes, batched to a fixed size (one compiled encoder)."""
+"""A sweep's problem with its latent codes: every candidate and label of many scenes, encoded in
+fixed-size batches (``lgps_jax.select.encode_scene_grasps``: one compiled encoder)."""
 
 from __future__ import annotations
 
 import time
 
-import jax.numpy as jnp
 import numpy as np
 
 from lgps_jax.data import label_pool
 from lgps_jax.label_jitter import LabelJitter, jitter_grasps
-from lgps_jax.patches import make_image7
-from lgps_jax.select import Encoder
+from lgps_jax.select import Encoder, encode_scene_grasps
 from lgps_jax.sweep import SweepProblem, build_problem, with_label_copies
-
-
-def encode_scene_grasps(encoder: Encoder, scenes, grasps_per_scene, batch: int = 64) -> list[np.ndarray]:
-    """Codes ``[(K_i, D)]`` of ``grasps_per_scene[i] (K_i, 3 or 5)`` on ``scenes[i]``.
-
-    Grasps are encoded in batches of ``batch`` (the last one padded), so the encoder compiles once.
-    64 is the fastest per patch on a CPU (measured: 257 patches/s against 215 at 256) and pads a
-    scene's last batch less.
-    """
-    out = []
-    for scene, grasps in zip(scenes, grasps_per_scene):
-        grasps = np.asarray(grasps, np.float32)[:, :3]
-        if len(grasps) == 0:
-            out.append(np.zeros((0, encoder.vae_config.latent_dim), np.float32))
-            continue
-        image7 = make_image7(scene.rgb, scene.depth, encoder.patch_config)
-        n = len(grasps)
-        padded = np.zeros((-(-n // batch) * batch, 3), np.float32)
-        padded[:n] = grasps
-        codes = [np.asarray(encoder(image7, jnp.asarray(padded[i : i + batch]))) for i in range(0, len(padded), batch)]
-        out.append(np.concatenate(codes)[:n])
-    return out
 
 
 def encode_problem(encoder: Encoder, scenes, candidates, budgets, n_replicates: int, seed: int = 0,

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import warnings
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -12,6 +13,7 @@ import pytest
 from lgps_jax import gp
 from lgps_jax.data import load_cornell
 from lgps_jax.geometry import closing_axis
+from lgps_jax.label_jitter import LabelJitter, jitter_grasps
 from lgps_jax.patches import PatchConfig, make_image7
 from lgps_jax.select import Encoder, fit_model, grasp_height, select
 from lgps_jax.vae import VAEConfig, init_vae
@@ -79,3 +81,24 @@ def test_grasp_height_on_a_step():
 def test_fit_model_rejects_mismatched_labels(scenes, encoder):
     with pytest.raises(ValueError, match="pcd0100 has 3 grasps but 2 labels"):
         fit_model(encoder, [scenes[0]], [scenes[0].positives[:3]], [np.ones(2, bool)])
+
+
+def test_fit_model_pads_labels_to_a_power_of_two_and_fits_as_unpadded(scenes, encoder):
+    config = gp.GPConfig(num_inducing=16, steps=30)
+    train = scenes[0]
+    alone = LabelJitter.off()  # each label its one training code
+
+    def labels(k):
+        return [np.concatenate([train.positives[:k], train.negatives[:1]])], [np.r_[np.ones(k, bool), False]]
+
+    fits_before = gp.fit._cache_size()
+    model = fit_model(encoder, [train], *labels(3), config, jitter=alone)
+    fit_model(encoder, [train], *labels(4), config, jitter=alone)
+    # 4 and 5 labels pad to the same 64 rows: one compiled fit for both.
+    assert gp.fit._cache_size() - fits_before <= 1
+    grasps, y = labels(3)
+    image7 = make_image7(train.rgb, train.depth, encoder.patch_config)
+    codes = encoder(image7, jnp.asarray(jitter_grasps(grasps[0], alone).reshape(-1, 5)))
+    unpadded = gp.fit(codes, y[0].astype(np.float32), np.ones(len(codes), bool), jax.random.key(0), config)
+    query = encoder(make_image7(scenes[1].rgb, scenes[1].depth, encoder.patch_config), jnp.asarray(scenes[1].positives))
+    np.testing.assert_allclose(gp.predict(model.classifier, query)[0], gp.predict(unpadded, query)[0], atol=1e-4)
