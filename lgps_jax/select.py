@@ -175,13 +175,13 @@ def fit_model(
     n = sum(len(c) for c in copies)
     width = max(_MIN_FIT_ROWS, 1 << max(n - 1, 0).bit_length())
     codes = np.zeros((width, encoder.vae_config.latent_dim), np.float32)
-    openings, y, mask = np.zeros(width, np.float32), np.zeros(width, np.float32), np.arange(width) < n
+    openings, targets, mask = np.zeros(width, np.float32), np.zeros(width, np.float32), np.arange(width) < n
     if n:
         codes[:n] = np.concatenate(encode_scene_grasps(encoder, used, copies))
         openings[:n] = np.concatenate(copies)[:, 3]
-        y[:n] = np.concatenate(labels)
-    classifier = gp.fit(codes, y, mask, jax.random.key(seed), gp_config)
-    opening = gp.fit_opening(codes, openings, mask & (y > 0.5), classifier.q.model.prior.kernel, gp_config)
+        targets[:n] = np.concatenate(labels)
+    classifier = gp.fit(codes, targets, mask, jax.random.key(seed), gp_config)
+    opening = gp.fit_opening(codes, openings, mask & (targets > 0.5), classifier.q.model.prior.kernel, gp_config)
     return LGPSModel(encoder=encoder, classifier=classifier, opening=opening, gp_config=gp_config)
 
 
