@@ -117,6 +117,13 @@ def select_arrays(model: LGPSModel, image7: jax.Array, depth: jax.Array, candida
     return grasp, grasp_height(depth, grasp), index, scores
 
 
+def _zero_padded(rows: np.ndarray, length: int) -> np.ndarray:
+    """``rows (N, ...)`` followed by zero rows up to ``length`` rows (float32)."""
+    out = np.zeros((length, *rows.shape[1:]), np.float32)
+    out[: len(rows)] = rows
+    return out
+
+
 def encode_scene_grasps(encoder: Encoder, scenes, grasps_per_scene, batch: int = 64) -> list[np.ndarray]:
     """Codes ``[(K_i, D)]`` of ``grasps_per_scene[i] (K_i, 3 or 5)`` on ``scenes[i]``.
 
@@ -132,8 +139,7 @@ def encode_scene_grasps(encoder: Encoder, scenes, grasps_per_scene, batch: int =
             continue
         image7 = make_image7(scene.rgb, scene.depth, encoder.patch_config)
         n = len(grasps)
-        padded = np.zeros((-(-n // batch) * batch, 3), np.float32)
-        padded[:n] = grasps
+        padded = _zero_padded(grasps, -(-n // batch) * batch)
         codes = [np.asarray(encoder(image7, jnp.asarray(padded[i : i + batch]))) for i in range(0, len(padded), batch)]
         out.append(np.concatenate(codes)[:n])
     return out
@@ -170,16 +176,17 @@ def fit_model(
         used.append(scene)
         copies.append(c.reshape(-1, 5))
         labels.append(np.repeat(y.astype(np.float32), c.shape[1]))
+    if copies:
+        codes = np.concatenate(encode_scene_grasps(encoder, used, copies))
+        openings, targets = np.concatenate(copies)[:, 3], np.concatenate(labels)
+    else:
+        codes, openings, targets = np.zeros((0, encoder.vae_config.latent_dim)), np.zeros(0), np.zeros(0)
+    n = len(codes)
     # Padded to a power of two with a mask, so a growing label set recompiles the fit once per
     # doubling instead of once per label count (~5 s each on a CPU with the committed VAE).
-    n = sum(len(c) for c in copies)
     width = max(_MIN_FIT_ROWS, 1 << max(n - 1, 0).bit_length())
-    codes = np.zeros((width, encoder.vae_config.latent_dim), np.float32)
-    openings, targets, mask = np.zeros(width, np.float32), np.zeros(width, np.float32), np.arange(width) < n
-    if n:
-        codes[:n] = np.concatenate(encode_scene_grasps(encoder, used, copies))
-        openings[:n] = np.concatenate(copies)[:, 3]
-        targets[:n] = np.concatenate(labels)
+    codes, openings, targets = (_zero_padded(a, width) for a in (codes, openings, targets))
+    mask = np.arange(width) < n
     classifier = gp.fit(codes, targets, mask, jax.random.key(seed), gp_config)
     opening = gp.fit_opening(codes, openings, mask & (targets > 0.5), classifier.q.model.prior.kernel, gp_config)
     return LGPSModel(encoder=encoder, classifier=classifier, opening=opening, gp_config=gp_config)
@@ -199,8 +206,7 @@ def select(scene: Scene, model: LGPSModel, candidate_config: CandidateConfig | N
     image7 = make_image7(scene.rgb, scene.depth, model.encoder.patch_config)
     # Padding to a multiple of _PAD_TO keeps one compiled program for scenes of similar size.
     n = len(candidates)
-    padded = np.zeros((-(-n // _PAD_TO) * _PAD_TO, 3), np.float32)
-    padded[:n] = candidates
+    padded = _zero_padded(candidates, -(-n // _PAD_TO) * _PAD_TO)
     grasp, z, index, scores = select_arrays(model, image7, jnp.asarray(scene.depth, jnp.float32),
                                             jnp.asarray(padded), jnp.arange(len(padded)) < n, jax.random.key(seed))
     return Selection(grasp=np.asarray(grasp), z=float(z), index=int(index), candidates=candidates,
