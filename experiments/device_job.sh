@@ -2,6 +2,7 @@
 # A GPU job on the device machine, from what `python -m experiments.pack_device` put in .carry/
 # (run with carry=[".carry"]); results in $OUT/results.tar.gz (the device returns at most 8 files,
 # so a sweep of several jobs comes back as one archive: `tar xzf results.tar.gz`).
+# How the jobs are queued, run and merged, and which sessions got a machine: experiments/GPU.md.
 #
 #   JOB=sim-vae MAXMIN=3 bash experiments/device_job.sh
 #       the simulation VAE, MAXMIN minutes of epochs -> vae_sim.msgpack, simvae/ (VAE_ARGS: more
