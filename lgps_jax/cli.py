@@ -87,12 +87,13 @@ def load_model(path, vae: str | Path | None = None):
 
 # ----------------------------------------------------------------------------------------------- inputs
 
-def _read_scene(rgb_path: str | Path, depth_path: str | Path):
-    """A :class:`Scene` without labels from an RGB image and a depth TIFF of the same size."""
+def _read_scene(rgb_path: str | Path, depth_path: str | Path, fill_holes: bool = False):
+    """A :class:`Scene` without labels from an RGB image and a depth TIFF of the same size
+    (``fill_holes``: inpaint the depth's holes instead of refusing them)."""
     from lgps_jax.data.readers import read_depth, read_rgb
     from lgps_jax.data.scene import Scene
 
-    rgb, depth = read_rgb(Path(rgb_path)), read_depth(Path(depth_path))
+    rgb, depth = read_rgb(Path(rgb_path)), read_depth(Path(depth_path), fill_holes=fill_holes)
     if depth.shape != rgb.shape[:2]:
         raise DataError(f"{depth_path}: depth is {depth.shape} but the image {rgb_path} is {rgb.shape[:2]}; "
                         "expected the same size")
@@ -157,7 +158,7 @@ def cmd_fit(args) -> int:
     if not labels:
         raise CommandError(f"label store {args.store} is empty; add labels with `lgps label` first")
     grouped = labels_by_scene(labels)
-    scenes = [_read_scene(path, _depth_next_to(path)) for path in grouped]
+    scenes = [_read_scene(path, _depth_next_to(path), args.fill_depth_holes) for path in grouped]
     encoder = load_encoder(args.vae)
     config = gp.GPConfig(steps=args.steps, num_inducing=args.inducing, selection=args.selection)
     jitter = label_jitter.from_arguments(args)
@@ -184,7 +185,7 @@ def _depth_next_to(rgb_path: str) -> Path:
 def cmd_select(args) -> int:
     from lgps_jax.select import select
 
-    scene = _read_scene(args.image, args.depth)
+    scene = _read_scene(args.image, args.depth, args.fill_depth_holes)
     model, meta = load_model(args.model, args.vae)
     sel = select(scene, model, _candidate_config(args.backgrounds), seed=args.seed)
     x, y, theta, width, height = (float(v) for v in sel.grasp)
@@ -226,7 +227,7 @@ def cmd_candidates(args) -> int:
     if (args.rgb is None) != (args.depth is None):
         raise CommandError("--rgb and --depth go together; give both or neither")
     if args.rgb is not None:
-        scene = _read_scene(args.rgb, args.depth)
+        scene = _read_scene(args.rgb, args.depth, args.fill_depth_holes)
         backgrounds = args.backgrounds
     else:
         scene = _cornell_scene(args.root, args.scene)
@@ -308,6 +309,12 @@ def cmd_demo(args) -> int:
 
 # ----------------------------------------------------------------------------------------------- parser
 
+def _add_fill_holes(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--fill-depth-holes", action="store_true",
+                   help="inpaint the depth's holes (NaN, inf, zeros: what a sensor writes where it measured "
+                        "nothing) instead of refusing them")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from lgps_jax import gp
 
@@ -338,6 +345,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--inducing", type=int, default=gp.GPConfig.num_inducing, help="inducing points")
     gp.add_selection_argument(p)  # stored with the model
     label_jitter.add_arguments(p)
+    _add_fill_holes(p)
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(run=cmd_fit)
 
@@ -350,6 +358,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, help="PNG to draw the choice in (default: <image>_selection.png)")
     p.add_argument("--backgrounds", default=None, help="folder of empty-table images (MOG2 cue)")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    _add_fill_holes(p)
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(run=cmd_select)
 
@@ -360,6 +369,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scene", default="pcd0100", help="Cornell scene id (default: %(default)s)")
     p.add_argument("--rgb", default=None, help="RGB image instead of a Cornell scene")
     p.add_argument("--depth", default=None, help="depth TIFF going with --rgb")
+    _add_fill_holes(p)
     p.add_argument("--backgrounds", default=None, help="folder of empty-table images (default: ROOT/backgrounds)")
     p.add_argument("--patches", type=int, default=8, help="how many patches to show (default: %(default)s)")
     p.add_argument("--patch-size", type=int, default=64, help="patch side in pixels (default: %(default)s)")

@@ -159,6 +159,10 @@ def test_select_errors(fitted, scene_files, tmp_path, capsys):
     for files, message in cases:
         code, _, err = run(["select", *files, "--model", model, "--out", tmp_path / "x.png"], capsys)
         assert code == 1 and message in err and "Traceback" not in err, (files, err)
+    # The hole the strict reader refused is inpainted on request, and the choice is made as usual.
+    code, out, err = run(["select", rgb, nan, "--model", model, "--json", "--fill-depth-holes",
+                          "--out", tmp_path / "x.png"], capsys)
+    assert code == 0 and 0 <= json.loads(out)["score"] <= 1, err
     code, _, err = run(["select", rgb, depth, "--model", tmp_path / "none.msgpack"], capsys)
     assert code == 1 and "does not exist" in err
     code, _, err = run(["select", rgb, depth, "--model", model, "--backgrounds", tmp_path / "nobg"], capsys)

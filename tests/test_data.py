@@ -24,6 +24,7 @@ from lgps_jax.data import (
     load_jacquard,
     object_split,
 )
+from lgps_jax.data.readers import fill_depth_holes, read_depth
 from lgps_jax.geometry import rect_to_grasp, wrap_angle
 
 # --------------------------------------------------------------------------------------------- Cornell
@@ -202,6 +203,36 @@ def test_cornell_nan_depth(cornell_copy):
     expected = r"pcd0100d\.tiff: depth has 1 non-finite values \(first nan at row 10, column 20\)"
     with pytest.raises(DataError, match=expected):
         load_cornell(cornell_copy.parent)
+
+
+def test_fill_depth_holes_inpaints_a_sensor_s_holes_and_keeps_the_rest(cornell_copy):
+    path = cornell_copy / "pcd0100d.tiff"
+    depth = tifffile.imread(path)
+    holes = np.zeros(depth.shape, bool)
+    holes[200:240, 300:360] = True  # a block on the object, as a shiny surface leaves
+    holes[0, :] = True  # a border row
+    holes[np.random.default_rng(0).random(depth.shape) < 0.05] = True  # speckle
+    holey = depth.copy()
+    holey[holes] = np.nan
+    holey[holes & (np.arange(depth.shape[1]) % 3 == 1)] = 0.0  # sensors also write zeros
+    holey[holes & (np.arange(depth.shape[1]) % 3 == 2)] = np.inf
+    tifffile.imwrite(path, holey)
+
+    filled = read_depth(path, fill_holes=True)
+    assert filled.dtype == np.float32 and filled.shape == depth.shape
+    np.testing.assert_array_equal(filled[~holes], depth[~holes])  # measured depth untouched
+    error = np.abs(filled[holes] - depth[holes])
+    assert np.isfinite(filled).all() and error.mean() < 0.01 and error.max() < 0.25, (error.mean(), error.max())
+    assert depth[~holes].min() <= filled.min() and filled.max() <= depth[~holes].max()
+    np.testing.assert_array_equal(fill_depth_holes(holey), filled)
+    np.testing.assert_array_equal(fill_depth_holes(depth), depth)  # nothing to fill
+
+    with pytest.raises(DataError, match=r"pcd0100d\.tiff: depth has \d+ non-finite values.*fill_holes=True"):
+        read_depth(path)  # the strict default still refuses holes
+    with pytest.raises(DataError, match=r"cam\.tiff: every one of the 12 depth values is a hole"):
+        fill_depth_holes(np.zeros((3, 4), np.float32), source="cam.tiff")
+    with pytest.raises(DataError, match=r"depth of shape \(3, 4, 2\); expected \(H, W\)"):
+        fill_depth_holes(np.ones((3, 4, 2), np.float32))
 
 
 def test_cornell_corrupt_tiff_and_empty_root(cornell_copy, tmp_path):

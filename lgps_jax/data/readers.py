@@ -40,10 +40,12 @@ def read_rgb(path: Path, shape: tuple[int, int] | None = None) -> np.ndarray:
     return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
 
 
-def read_depth(path: Path, shape: tuple[int, int] | None = None) -> np.ndarray:
+def read_depth(path: Path, shape: tuple[int, int] | None = None, fill_holes: bool = False) -> np.ndarray:
     """Reads a single-channel depth TIFF as ``(H, W)`` float32 with every value finite.
 
-    ``shape`` = expected ``(H, W)``, or ``None`` to accept any size.
+    ``shape`` = expected ``(H, W)``, or ``None`` to accept any size. A non-finite value is an error,
+    unless ``fill_holes``: then the sensor's holes (non-finite values and zeros or below) are
+    inpainted from the depth around them (:func:`fill_depth_holes`).
     """
     try:
         depth = tifffile.imread(require_file(path))
@@ -58,14 +60,39 @@ def read_depth(path: Path, shape: tuple[int, int] | None = None) -> np.ndarray:
     if shape is not None and depth.shape != tuple(shape):
         raise DataError(f"{path}: depth shape {depth.shape}; expected {tuple(shape)}")
     depth = depth.astype(np.float32, copy=False)
+    if fill_holes:
+        return fill_depth_holes(depth, source=path)
     bad = ~np.isfinite(depth)
     if bad.any():
         y, x = np.argwhere(bad)[0]
         raise DataError(
             f"{path}: depth has {int(bad.sum())} non-finite values (first {depth[y, x]} at row {y}, "
-            f"column {x}); expected finite depth everywhere (inpaint the holes first)"
+            f"column {x}); expected finite depth everywhere (inpaint the holes first, e.g. "
+            "read_depth(..., fill_holes=True) or the command line's --fill-depth-holes)"
         )
     return depth
+
+
+def fill_depth_holes(depth: np.ndarray, source: str | Path = "depth") -> np.ndarray:
+    """Depth ``(H, W)`` with its holes inpainted: ``(H, W)`` float32, every value finite and positive.
+
+    Holes are the values an RGB-D sensor writes where it measured nothing: non-finite ones and zeros
+    (or below). They are filled by OpenCV's Navier-Stokes inpainting from the valid depth around
+    them, as GG-CNN prepares Cornell's depth (Telea's method, OpenCV's other one, is for 8-bit
+    images and misplaces float depth by about the depth itself). ``source`` names the depth in errors.
+    """
+    depth = np.asarray(depth, np.float32)
+    if depth.ndim != 2:
+        raise DataError(f"{source}: depth of shape {depth.shape}; expected (H, W)")
+    holes = ~(np.isfinite(depth) & (depth > 0))
+    if not holes.any():
+        return depth
+    if holes.all():
+        raise DataError(f"{source}: every one of the {depth.size} depth values is a hole (non-finite or <= 0); "
+                        "expected some measured depth to fill the holes from")
+    filled = cv2.inpaint(np.where(holes, 0.0, depth).astype(np.float32), holes.astype(np.uint8), 3, cv2.INPAINT_NS)
+    # Inpainting interpolates between valid values, so it stays within their range.
+    return np.clip(filled, depth[~holes].min(), depth[~holes].max())
 
 
 def read_rows(path: Path, n_columns: int, sep: str | None = None) -> np.ndarray:
