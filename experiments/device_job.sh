@@ -7,6 +7,8 @@
 #   JOB=sim-vae MAXMIN=3 bash experiments/device_job.sh
 #       the simulation VAE, MAXMIN minutes of epochs -> vae_sim.msgpack, simvae/ (VAE_ARGS: more
 #       train_vae.py flags, e.g. "--clip-norm 10000")
+#   JOB=bench-select bash experiments/device_job.sh
+#       experiments/bench_select.py's per-scene stage timings on the GPU -> bench/bench_select_gpu.{json,png}
 #   JOB=baselines LIMIT=560 JOBS="GG-CNN:all GG-CNN:320" LANES=3 bash experiments/device_job.sh
 #       experiments/baselines_gpu_lanes.sh on JOBS, ending LIMIT s after this script starts -> sweep/
 #       BENCH=1 first times GR-ConvNet's step (float32 vs bf16, ...) -> bench/baselines_bench_gpu.json;
@@ -18,7 +20,7 @@
 # by the card; GG / GR set the step caps (the sweep's GPU step counts: 10,000 and 5,000).
 set -u
 t0=$(date +%s)
-: "${OUT:?results folder}" "${JOB:?sim-vae or baselines}"
+: "${OUT:?results folder}" "${JOB:?sim-vae, baselines or bench-select}"
 res=$(mktemp -d)
 # Whatever ends the job, what it wrote so far comes back.
 trap 'tar czf "$OUT/results.tar.gz" -C "$res" .' EXIT
@@ -57,5 +59,10 @@ print('bfloat16' if r >= 1.2 else 'float32')" "$res/bench/baselines_bench_gpu.js
       DEADLINE_S=$(( ${LIMIT:-560} - ($(date +%s) - t0) - 15 )) JOB_S="${JOB_S:-$default_s}" JOBS="${JOBS:?method:budgets ...}" \
       EXTRA="--steps GG-CNN=${GG:-10000},GR-ConvNet=${GR:-5000} --patience 1000 --compute-dtype GR-ConvNet=${GR_DTYPE:-float32} --budget-step $3" \
       bash experiments/baselines_gpu_lanes.sh ;;
-  *) echo "JOB=$JOB: expected sim-vae or baselines" >&2; exit 2 ;;
+  bench-select)
+    # Needs the committed Cornell VAE in the checkout (see experiments/GPU.md for what to move out).
+    python -m experiments.bench_select --pack .carry/cornell01.npz --cache .carry/cornell_candidates.npz \
+      --out "$res/bench" 2>&1 | tail -14
+    echo "bench-select rc ${PIPESTATUS[0]} after $(( $(date +%s) - t0 )) s on $gpu" ;;
+  *) echo "JOB=$JOB: expected sim-vae, baselines or bench-select" >&2; exit 2 ;;
 esac

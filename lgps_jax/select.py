@@ -28,9 +28,9 @@ from lgps_jax.vae import VAEConfig, encode
 # pixels at sub-pixel spacing) and +-2 px across it: "opening x 5 px".
 _HEIGHT_SAMPLES = 96
 _HEIGHT_ACROSS = jnp.arange(-2.0, 3.0)
-_PAD_TO = 256
-# The fewest rows a label fit is padded to (then powers of two).
+# The fewest rows a label fit and a scene's candidates are padded to (then powers of two).
 _MIN_FIT_ROWS = 64
+_MIN_CANDIDATE_ROWS = 64
 
 
 class Encoder(eqx.Module):
@@ -109,7 +109,13 @@ def select_arrays(model: LGPSModel, image7: jax.Array, depth: jax.Array, candida
 
     ``candidates (N, 3)`` may be padded; ``valid (N,)`` marks the real ones.
     """
-    codes = model.encoder(image7, candidates)
+    return choose_from_codes(model, model.encoder(image7, candidates), depth, candidates, valid, key)
+
+
+@jax.jit
+def choose_from_codes(model: LGPSModel, codes: jax.Array, depth: jax.Array, candidates: jax.Array,
+                      valid: jax.Array, key: jax.Array):
+    """The GP query of ``select_arrays`` on the candidates' codes ``(N, D)``: the same returns."""
     scores, mean, variance = gp.predict(model.classifier, codes)
     index = choose(gp.selection_key(scores, mean, variance, model.gp_config), valid, key)
     width = gp.predict_opening(model.opening, codes[index][None])[0]
@@ -122,6 +128,20 @@ def _zero_padded(rows: np.ndarray, length: int) -> np.ndarray:
     out = np.zeros((length, *rows.shape[1:]), np.float32)
     out[: len(rows)] = rows
     return out
+
+
+def _power_of_two_rows(n: int, minimum: int) -> int:
+    """The compiled length for ``n`` rows: the next power of two, at least ``minimum``, so a program
+    compiles once per doubling and pads at most 2x."""
+    return max(minimum, 1 << max(n - 1, 0).bit_length())
+
+
+def padded_candidates(candidates: np.ndarray) -> tuple[jax.Array, jax.Array]:
+    """``candidates (N, 3)`` zero-padded to ``select_arrays``' compiled length ``(M, 3)``, and the
+    ``(M,)`` mask of the real rows."""
+    n = len(candidates)
+    m = _power_of_two_rows(n, _MIN_CANDIDATE_ROWS)
+    return jnp.asarray(_zero_padded(np.asarray(candidates, np.float32), m)), jnp.arange(m) < n
 
 
 def encode_scene_grasps(encoder: Encoder, scenes, grasps_per_scene, batch: int = 64) -> list[np.ndarray]:
@@ -184,7 +204,7 @@ def fit_model(
     n = len(codes)
     # Padded to a power of two with a mask, so a growing label set recompiles the fit once per
     # doubling instead of once per label count (~5 s each on a CPU with the committed VAE).
-    width = max(_MIN_FIT_ROWS, 1 << max(n - 1, 0).bit_length())
+    width = _power_of_two_rows(n, _MIN_FIT_ROWS)
     codes, openings, targets = (_zero_padded(a, width) for a in (codes, openings, targets))
     mask = np.arange(width) < n
     classifier = gp.fit(codes, targets, mask, jax.random.key(seed), gp_config)
@@ -204,10 +224,10 @@ def select(scene: Scene, model: LGPSModel, candidate_config: CandidateConfig | N
     if len(candidates) == 0:
         raise NoObjectError(f"scene {scene.scene_id}: the generator proposed no candidate")
     image7 = make_image7(scene.rgb, scene.depth, model.encoder.patch_config)
-    # Padding to a multiple of _PAD_TO keeps one compiled program for scenes of similar size.
-    n = len(candidates)
-    padded = _zero_padded(candidates, -(-n // _PAD_TO) * _PAD_TO)
+    # Padded to a power of two: one compiled program per doubling of the candidate count, and the
+    # encoder (most of a selection's time) runs on at most twice the real patches.
+    padded, valid = padded_candidates(candidates)
     grasp, z, index, scores = select_arrays(model, image7, jnp.asarray(scene.depth, jnp.float32),
-                                            jnp.asarray(padded), jnp.arange(len(padded)) < n, jax.random.key(seed))
+                                            padded, valid, jax.random.key(seed))
     return Selection(grasp=np.asarray(grasp), z=float(z), index=int(index), candidates=candidates,
-                     scores=np.asarray(scores)[:n])
+                     scores=np.asarray(scores)[: len(candidates)])

@@ -15,7 +15,7 @@ from lgps_jax.data import load_cornell
 from lgps_jax.geometry import closing_axis
 from lgps_jax.label_jitter import LabelJitter, jitter_grasps
 from lgps_jax.patches import PatchConfig, make_image7
-from lgps_jax.select import Encoder, fit_model, grasp_height, select
+from lgps_jax.select import Encoder, choose_from_codes, fit_model, grasp_height, select
 from lgps_jax.vae import VAEConfig, init_vae
 
 TINY = VAEConfig(patch_size=16, widths=(8, 16), hidden=32, latent_dim=4)
@@ -49,6 +49,13 @@ def test_select_end_to_end(scenes, encoder):
     _, mean, var = gp.predict(model.classifier, codes)
     assert model.gp_config.selection == "lcb"
     assert sel.index == int(np.argmax(mean - model.gp_config.lcb_sd * np.sqrt(var)))
+    # The GP query alone, on those codes, is the compiled selection's second half.
+    n_pad = len(codes)
+    grasp, z, index, scores = choose_from_codes(model, codes, jnp.asarray(test.depth, jnp.float32),
+                                                jnp.asarray(sel.candidates), jnp.ones(n_pad, bool), jax.random.key(0))
+    assert int(index) == sel.index and float(z) == pytest.approx(sel.z, abs=1e-5)
+    np.testing.assert_allclose(np.asarray(grasp), sel.grasp, atol=1e-4)
+    np.testing.assert_allclose(np.asarray(scores), sel.scores, atol=1e-5)
     by_probability = dataclasses.replace(model, gp_config=dataclasses.replace(model.gp_config, selection="probability"))
     assert select(test, by_probability, seed=0).index == int(np.argmax(sel.scores))
     np.testing.assert_allclose(sel.grasp[:3], sel.candidates[sel.index], atol=1e-5)
