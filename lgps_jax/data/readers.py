@@ -78,8 +78,8 @@ def fill_depth_holes(depth: np.ndarray, source: str | Path = "depth") -> np.ndar
 
     Holes are the values an RGB-D sensor writes where it measured nothing: non-finite ones and zeros
     (or below). They are filled by OpenCV's Navier-Stokes inpainting from the valid depth around
-    them, as GG-CNN prepares Cornell's depth (Telea's method, OpenCV's other one, is for 8-bit
-    images and misplaces float depth by about the depth itself). ``source`` names the depth in errors.
+    them, as GG-CNN prepares Cornell's depth (OpenCV's other method, Telea's, filled the same holes
+    of a Cornell depth image with errors of about the depth itself). ``source`` names the depth in errors.
     """
     depth = np.asarray(depth, np.float32)
     if depth.ndim != 2:
