@@ -20,7 +20,8 @@ Baselines in the same process, on the same scenes and candidates:
 Candidates are the sweep's (``experiments/cache/cornell_candidates.npz``), padded as ``select``
 pads them (``select.padded_candidates``: powers of two, at least 64; the cv2 baseline encodes them
 unpadded). Every stage is timed once per scene after one warm-up pass over all scenes (which
-compiles every shape; its time is reported as ``first_pass_s``), with ``block_until_ready``. Writes ``experiments/results/bench_select_<cpu|gpu>.json`` and ``.png``.
+compiles every shape; its time is reported as ``first_pass_s``), with ``block_until_ready``.
+Writes ``experiments/results/bench_select_<cpu|gpu>.json`` and ``.png``.
 
     python -m experiments.bench_select [--root CORNELL | --pack PACK] [--scenes 20] [--labels 80]
 """
@@ -65,10 +66,9 @@ def _fit(encoder, scenes, pool_scenes: np.ndarray, n_labels: int, seed: int):
     """LGPS fitted on ``n_labels`` labels drawn from ``pool_scenes`` (the sweep's protocol)."""
     pool = label_pool(scenes, pool_scenes)
     pick = draw_labels(len(pool.grasps), min(n_labels, len(pool.grasps)), seed)
-    per_scene = [pick[pool.scene_index[pick] == i] for i in pool_scenes]
-    used = [i for i, p in zip(pool_scenes, per_scene) if len(p)]
-    return fit_model(encoder, [scenes[i] for i in used], [pool.grasps[p] for p in per_scene if len(p)],
-                     [pool.is_positive[p] for p in per_scene if len(p)], seed=seed)
+    per_scene = [pick[pool.scene_index[pick] == i] for i in pool_scenes]  # fit_model skips the empty ones
+    return fit_model(encoder, [scenes[i] for i in pool_scenes], [pool.grasps[p] for p in per_scene],
+                     [pool.is_positive[p] for p in per_scene], seed=seed)
 
 
 def time_scene(model, scene, candidates: np.ndarray, config: CandidateConfig, seed: int) -> dict:
