@@ -49,13 +49,14 @@ from lgps_jax.sweep import ALL, SweepResult, build_problem
 from lgps_jax.vae import VAEConfig
 
 METHODS = ("Ours-CNN", "GG-CNN", "GR-ConvNet")
-# Maximal steps per method for the full GPU sweep (early stopping usually ends runs sooner);
-# GR-ConvNet at 224 px is the heaviest, hence fewer steps. --steps overrides.
-STEPS = {"Ours-CNN": 1000, "GG-CNN": 3000, "GR-ConvNet": 1200}
-# Validation every 100 steps, 10 without progress stop a run: from a few sparse positives both map
-# networks first learn the all-background maps (quality 0, angle 0) and only then the grasps; the
-# default patience (5 x 50 steps) stopped the first GPU sweep's GG-CNN runs in that phase (0 % right).
-MAP_EARLY_STOP = {"eval_every": 100, "patience": 10}
+# Steps per run, the protocol of the committed GPU sweep (README, baselines); GR-ConvNet at 224 px is
+# the heaviest, hence fewer steps. --steps overrides.
+STEPS = {"Ours-CNN": 1000, "GG-CNN": 10000, "GR-ConvNet": 5000}
+# The map networks validate every 100 steps and keep their best validated weights, but never stop
+# early (1,000 validations outlast either cap): from a few sparse positives they first learn the
+# all-background maps (quality 0, angle 0) and only then the grasps, and each early stop tried
+# (5 x 50 steps; 10 x 100 under a 3,000-step cap) ended GG-CNN in that first phase (0 % right).
+MAP_EARLY_STOP = {"eval_every": 100, "patience": 1000}
 TINY_STEPS = 6
 
 

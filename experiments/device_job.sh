@@ -17,7 +17,7 @@
 #       SET=sim runs them on the simulated scenes (sim_sweep.py's draws) -> sweep_sim/ instead of sweep/.
 #
 # JOB_S (seconds per job of a method, measured on the GPU named; see baselines_gpu_lanes.sh) defaults
-# by the card; GG / GR set the step caps (the sweep's GPU step counts: 10,000 and 5,000).
+# by the card; the steps and early stop are baselines_sweep.py's defaults (the committed sweep's protocol).
 set -u
 t0=$(date +%s)
 : "${OUT:?results folder}" "${JOB:?sim-vae, baselines or bench-select}"
@@ -57,7 +57,7 @@ print('bfloat16' if r >= 1.2 else 'float32')" "$res/bench/baselines_bench_gpu.js
     esac
     PACK=$1 CANDS=$2 OUT="$res/$4" LANES="${LANES:-1}" \
       DEADLINE_S=$(( ${LIMIT:-560} - ($(date +%s) - t0) - 15 )) JOB_S="${JOB_S:-$default_s}" JOBS="${JOBS:?method:budgets ...}" \
-      EXTRA="--steps GG-CNN=${GG:-10000},GR-ConvNet=${GR:-5000} --patience 1000 --compute-dtype GR-ConvNet=${GR_DTYPE:-float32} --budget-step $3" \
+      EXTRA="--compute-dtype GR-ConvNet=${GR_DTYPE:-float32} --budget-step $3" \
       bash experiments/baselines_gpu_lanes.sh ;;
   bench-select)
     # Needs the committed Cornell VAE in the checkout (see experiments/GPU.md for what to move out).

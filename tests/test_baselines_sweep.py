@@ -86,3 +86,27 @@ def test_the_committed_sim_sweep_carries_the_committed_baseline_jobs(tmp_path):
             assert sweep[method][budget]["scores"] == row["scores"]
             assert sweep[method][budget]["n_labels"] == sweep["LGPS"][budget]["n_labels"]
             assert sum(p["method"] == method and p["budget"] == budget for p in predictions) == n_predictions
+
+
+def test_script_defaults_are_the_committed_sweep_s_protocol():
+    """``baselines_sweep.py`` run without step or patience flags trains as every committed job did
+    (a job at budget 0 trains nothing, so its configuration is not the protocol)."""
+    import dataclasses
+
+    from experiments.baselines_sweep import METHODS, make_configs
+
+    defaults = make_configs(METHODS, parse_steps(None, METHODS, tiny=False), tiny=False, vmap=False)
+    results = Path(__file__).resolve().parents[1] / "experiments" / "results"
+    jobs = sorted(results.glob("*baselines_jobs/bs_*/baselines_sweep.json"))
+    checked = 0
+    for job in jobs:
+        meta = json.loads(job.read_text())["_meta"]
+        if meta["budgets"] == ["0"]:
+            continue
+        for method, recorded in meta["configs"].items():
+            expected = json.loads(json.dumps(dataclasses.asdict(defaults[method]), default=str))
+            if "compute_dtype" in expected:  # jobs written before the field existed ran float32
+                recorded = {"compute_dtype": "float32", **recorded}
+            assert recorded == expected, (job, method)
+            checked += 1
+    assert checked >= 24  # Cornell: GG-CNN 7, GR-ConvNet 4, Ours-CNN 7; the simulated set: 6
