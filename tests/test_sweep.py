@@ -156,3 +156,17 @@ def test_label_copies_bring_every_code_of_each_drawn_label(problem):
         with_label_copies(p, codes[:-1])
     with pytest.raises(ValueError, match="LabelJitter"):
         LabelJitter(copies=-1)
+
+
+def test_the_committed_sweep_ran_on_the_library_defaults():
+    """``cornell_sweep.json`` (the README's table) was made by ``python -m experiments.cornell_sweep``
+    with no model flags: its GP configuration and label copies are today's defaults."""
+    import dataclasses
+    import json
+    from pathlib import Path
+
+    meta = json.loads((Path(__file__).resolve().parents[1] / "experiments" / "results" / "cornell_sweep.json")
+                      .read_text())["_meta"]
+    assert meta["gp_config"] == dataclasses.asdict(gp.GPConfig())
+    assert meta["label_jitter"] == dataclasses.asdict(LabelJitter(seed=meta["seed"]))
+    assert meta["replicates"] == 5 and meta["timings"]["LGPS"]["loop_matches_sweep"]
