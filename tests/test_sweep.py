@@ -158,15 +158,26 @@ def test_label_copies_bring_every_code_of_each_drawn_label(problem):
         LabelJitter(copies=-1)
 
 
-def test_the_committed_sweep_ran_on_the_library_defaults():
-    """``cornell_sweep.json`` (the README's table) was made by ``python -m experiments.cornell_sweep``
-    with no model flags: its GP configuration and label copies are today's defaults."""
+
+@pytest.mark.parametrize("name", ["cornell_sweep", "sim_sweep", "online", "online_sim"])
+def test_the_committed_results_ran_on_the_library_defaults(name):
+    """The README's tables and curves (``experiments/results/NAME.json``) were made by their scripts
+    with no model flags: the configuration each recorded is today's default, so a change of defaults
+    that would leave them stale fails here."""
     import dataclasses
     import json
     from pathlib import Path
 
-    meta = json.loads((Path(__file__).resolve().parents[1] / "experiments" / "results" / "cornell_sweep.json")
+    from lgps_jax.online import OnlineConfig
+
+    meta = json.loads((Path(__file__).resolve().parents[1] / "experiments" / "results" / f"{name}.json")
                       .read_text())["_meta"]
     assert meta["gp_config"] == dataclasses.asdict(gp.GPConfig())
-    assert meta["label_jitter"] == dataclasses.asdict(LabelJitter(seed=meta["seed"]))
-    assert meta["replicates"] == 5 and meta["timings"]["LGPS"]["loop_matches_sweep"]
+    assert meta["replicates"] == 5
+    if name.endswith("sweep"):
+        assert meta["label_jitter"] == dataclasses.asdict(LabelJitter(seed=meta["seed"]))
+        assert meta["timings"]["LGPS"].get("loop_matches_sweep", True)
+    else:
+        session = OnlineConfig()
+        assert (meta["refit_steps"], meta["expert_positive"], meta["online_hyperparameters"]) == (
+            session.refit_steps, session.expert_positive, session.gp.hyperparameters)
