@@ -158,7 +158,6 @@ def test_label_copies_bring_every_code_of_each_drawn_label(problem):
         LabelJitter(copies=-1)
 
 
-
 @pytest.mark.parametrize("name", ["cornell_sweep", "sim_sweep", "online", "online_sim"])
 def test_the_committed_results_ran_on_the_library_defaults(name):
     """The README's tables and curves (``experiments/results/NAME.json``) were made by their scripts
