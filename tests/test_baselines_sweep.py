@@ -1,12 +1,14 @@
 """Merging baselines-sweep results that ran side by side (one GPU process per method and budgets)."""
 
+import dataclasses
 import json
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from experiments.baselines_sweep import STEPS, TINY_STEPS, merge_folders, parse_dtypes, parse_steps
+from experiments.baselines_sweep import (METHODS, STEPS, TINY_STEPS, make_configs, merge_folders, parse_dtypes,
+                                        parse_steps)
 
 TEST_SCENES = [[0, 4, 9], [1, 5, 8]]  # (R, T)
 
@@ -91,10 +93,6 @@ def test_the_committed_sim_sweep_carries_the_committed_baseline_jobs(tmp_path):
 def test_script_defaults_are_the_committed_sweep_s_protocol():
     """``baselines_sweep.py`` run without step or patience flags trains as every committed job did
     (a job at budget 0 trains nothing, so its configuration is not the protocol)."""
-    import dataclasses
-
-    from experiments.baselines_sweep import METHODS, make_configs
-
     defaults = make_configs(METHODS, parse_steps(None, METHODS, tiny=False), tiny=False, vmap=False)
     results = Path(__file__).resolve().parents[1] / "experiments" / "results"
     jobs = sorted(results.glob("*baselines_jobs/bs_*/baselines_sweep.json"))

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,6 +14,7 @@ from lgps_jax import gp
 from lgps_jax.data import label_pool, load_cornell
 from lgps_jax.label_jitter import LabelJitter, jitter_grasps
 from lgps_jax.metrics import rectangle_match
+from lgps_jax.online import OnlineConfig
 from lgps_jax.sweep import (ALL, build_problem, candidate_correct, lgps_method, load_problem, logreg_method,
                             random_method, run_loop, run_scores, run_sweep, save_problem, with_label_copies)
 
@@ -163,12 +167,6 @@ def test_the_committed_results_ran_on_the_library_defaults(name):
     """The README's tables and curves (``experiments/results/NAME.json``) were made by their scripts
     with no model flags: the configuration each recorded is today's default, so a change of defaults
     that would leave them stale fails here."""
-    import dataclasses
-    import json
-    from pathlib import Path
-
-    from lgps_jax.online import OnlineConfig
-
     meta = json.loads((Path(__file__).resolve().parents[1] / "experiments" / "results" / f"{name}.json")
                       .read_text())["_meta"]
     assert meta["gp_config"] == dataclasses.asdict(gp.GPConfig())
