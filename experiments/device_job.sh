@@ -48,7 +48,7 @@ print('bfloat16' if r >= 1.2 else 'float32')" "$res/bench/baselines_bench_gpu.js
     fi
     case "$gpu" in
       *H200*) default_s="GG-CNN=330 GR-ConvNet=290 Ours-CNN=100" ;;
-      *) default_s="GG-CNN=420 GR-ConvNet=380 Ours-CNN=100" ;;
+      *) default_s="GG-CNN=420 GR-ConvNet=300 Ours-CNN=100" ;;  # H100: GR-ConvNet 246-269 s (session 22)
     esac
     case "${SET:-cornell}" in  # pack, candidates, the LGPS sweep's budget step, results folder
       cornell) set -- .carry/cornell01.npz .carry/cornell_candidates.npz 10 sweep ;;
