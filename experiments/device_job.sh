@@ -38,7 +38,7 @@ case "$JOB" in
     echo "sim-vae rc ${PIPESTATUS[0]} after $(( $(date +%s) - t0 )) s on $gpu" ;;
   baselines)
     if [ "${BENCH:-0}" = 1 ]; then
-      python experiments/baselines_sanity.py --pack .carry/cornell01.npz --arch grconvnet --no-train --bench \
+      python -m experiments.baselines_sanity --pack .carry/cornell01.npz --arch grconvnet --no-train --bench \
         --out "$res/bench/baselines_bench_gpu.json" 2>&1 | grep -v "^{"
     fi
     if [ "${GR_DTYPE:-float32}" = auto ]; then

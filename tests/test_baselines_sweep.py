@@ -107,4 +107,4 @@ def test_script_defaults_are_the_committed_sweep_s_protocol():
                 recorded = {"compute_dtype": "float32", **recorded}
             assert recorded == expected, (job, method)
             checked += 1
-    assert checked >= 24  # Cornell: GG-CNN 7, GR-ConvNet 4, Ours-CNN 7; the simulated set: 6
+    assert checked >= 29  # Cornell: GG-CNN 7, GR-ConvNet 7, Ours-CNN 7; the simulated set: GG-CNN 4, GR-ConvNet 4
