@@ -120,6 +120,7 @@ def main(argv=None):
         "n_train_patches": history["n_train_patches"],
         "n_val_patches": history["n_val_patches"],
         "best_val_loss": history["best_val_loss"],
+        "stop_reason": history["stop_reason"],
         "history": {k: history[k] for k in ("epoch", "train_loss", "val_loss", "val_recon", "val_kl", "seconds")},
         "vae_config": dataclasses.asdict(vae_config),
         "train_config": dataclasses.asdict(train_config),

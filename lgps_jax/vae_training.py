@@ -18,6 +18,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import time
+import warnings
 from functools import partial
 from pathlib import Path
 
@@ -146,6 +147,12 @@ def train_vae(
 ) -> tuple[nnx.State, dict]:
     """Trains a VAE; returns the best parameters (lowest validation loss) and the run's history.
 
+    Training ends at ``max_epochs``, after ``patience`` epochs without a better validation loss,
+    past ``max_seconds``, or at the first epoch whose training or validation loss is not finite
+    (weights gone to NaN or inf never come back, so further epochs would only cost time); the
+    history's ``stop_reason`` says which. A diverged epoch is recorded in the history but never
+    saved over the last good training state.
+
     Args:
       images: ``(S, H, W, 7)`` scene images from ``make_image7``.
       candidates: ``(C, 4)`` [scene index, x, y, theta] candidate poses.
@@ -187,8 +194,13 @@ def train_vae(
     n_steps = len(train_table) // train_config.batch_size
     key = jax.random.key(train_config.seed + 1)
     started = time.perf_counter()
+    stop_reason = "max_epochs"
     for epoch in range(start_epoch, train_config.max_epochs):
-        if bad_epochs >= train_config.patience or time.perf_counter() - started > train_config.max_seconds:
+        if bad_epochs >= train_config.patience:
+            stop_reason = "patience"
+            break
+        if time.perf_counter() - started > train_config.max_seconds:
+            stop_reason = "max_seconds"
             break
         t0 = time.perf_counter()
         rng = np.random.default_rng((train_config.seed, epoch))
@@ -210,6 +222,14 @@ def train_vae(
         losses = [np.asarray(jnp.stack(losses))]
         val = evaluate(params, images, val_table, vae_config, patch_config)
         train_loss = float(np.concatenate(losses).mean())
+        if not (np.isfinite(train_loss) and np.isfinite(val["loss"])):
+            for k, v in (("epoch", epoch), ("train_loss", train_loss), ("val_loss", val["loss"]),
+                         ("val_recon", val["recon"]), ("val_kl", val["kl"]), ("seconds", time.perf_counter() - t0)):
+                history[k].append(v)
+            stop_reason = f"non-finite loss at epoch {epoch} (train {train_loss}, validation {val['loss']})"
+            warnings.warn(f"train_vae: {stop_reason}; keeping the weights of the best epoch "
+                          f"(validation loss {best_val:.2f})", RuntimeWarning, stacklevel=2)
+            break
         improved = val["loss"] < best_val
         best_val = min(best_val, val["loss"])
         bad_epochs = 0 if improved else bad_epochs + 1
@@ -226,7 +246,8 @@ def train_vae(
             checkpoint.save(checkpoint_path, TRAIN_STATE_KIND, state,
                             {**meta_expected, "history": history, "epoch": epoch, "best_val": best_val,
                              "bad_epochs": bad_epochs})
-    history.update(n_train_patches=len(train_table), n_val_patches=len(val_table), best_val_loss=best_val)
+    history.update(n_train_patches=len(train_table), n_val_patches=len(val_table), best_val_loss=best_val,
+                   stop_reason=stop_reason)
     return state["best_params"], history
 
 

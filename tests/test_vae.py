@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from lgps_jax import checkpoint
+from lgps_jax import checkpoint, vae_training
 from lgps_jax.patches import PatchConfig, extract_patches
 from lgps_jax.vae import VAEConfig, encode, init_vae, reconstruct
 from lgps_jax.vae_training import TrainConfig, load_model, save_model, train_vae, _cut
@@ -87,6 +87,42 @@ def test_gradient_clipping_is_a_no_op_above_the_norm_and_still_trains_below_it()
     _, tight = train_vae(images, cands, TINY, TrainConfig(**{**plain.__dict__, "clip_norm": 1.0}), TINY_PATCH,
                          progress=False)
     assert tight["val_loss"][-1] < tight["val_loss"][0]
+
+
+def test_a_diverged_run_stops_at_once_and_keeps_finite_weights():
+    images, cands = _data()
+    config = TrainConfig(batch_size=16, max_epochs=4, min_train_patches=320, patience=10, learning_rate=1e3)
+    with pytest.warns(RuntimeWarning, match="non-finite loss at epoch 0"):
+        params, history = train_vae(images, cands, TINY, config, TINY_PATCH, progress=False)
+    assert history["epoch"] == [0] and np.isnan(history["train_loss"][0])  # not 4 epochs of NaN
+    assert history["stop_reason"].startswith("non-finite loss at epoch 0")
+    _, init = init_vae(TINY, config.seed)  # no epoch was good: the weights it started from
+    for a, b in zip(jax.tree.leaves(params), jax.tree.leaves(init)):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_a_diverged_epoch_never_overwrites_the_last_good_checkpoint(tmp_path, monkeypatch):
+    images, cands = _data()
+    real, calls = vae_training.evaluate, []
+
+    def nan_from_the_second_epoch(*args, **kwargs):
+        calls.append(1)
+        terms = real(*args, **kwargs)
+        return terms if len(calls) == 1 else {k: float("nan") for k in terms}
+
+    monkeypatch.setattr(vae_training, "evaluate", nan_from_the_second_epoch)
+    ck = tmp_path / "state.msgpack"
+    config = TrainConfig(batch_size=16, max_epochs=4, min_train_patches=320, patience=10)
+    with pytest.warns(RuntimeWarning, match="epoch 1"):
+        params, history = train_vae(images, cands, TINY, config, TINY_PATCH, checkpoint_path=ck, progress=False)
+    assert history["epoch"] == [0, 1] and np.isfinite(history["val_loss"][0]) and np.isnan(history["val_loss"][1])
+    assert history["best_val_loss"] == history["val_loss"][0]
+    meta = checkpoint.read_meta(ck, vae_training.TRAIN_STATE_KIND)
+    assert meta["epoch"] == 0 and meta["history"]["epoch"] == [0]  # epoch 1's state was not saved
+    assert all(np.isfinite(np.asarray(x)).all() for x in jax.tree.leaves(params))
+    monkeypatch.setattr(vae_training, "evaluate", real)
+    _, plain = train_vae(images, cands, TINY, config, TINY_PATCH, progress=False)
+    assert plain["stop_reason"] == "max_epochs" and plain["epoch"] == [0, 1, 2, 3]
 
 
 def test_model_round_trip_and_bad_files(tmp_path):
