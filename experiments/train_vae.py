@@ -83,8 +83,9 @@ def main(argv=None):
     args = ap.parse_args(argv)
 
     scenes = load_scenes(args.root, args.pack)
-    vae_config, train_config = VAEConfig(beta=args.beta), TrainConfig(max_epochs=args.epochs, max_seconds=60 * args.max_minutes,
-                                                              learning_rate=args.lr, clip_norm=args.clip_norm)
+    vae_config = VAEConfig(beta=args.beta)
+    train_config = TrainConfig(max_epochs=args.epochs, max_seconds=60 * args.max_minutes, learning_rate=args.lr,
+                               clip_norm=args.clip_norm)
     patch_config = PatchConfig()
     if args.cpu_size:
         vae_config = VAEConfig(patch_size=64, widths=(16, 32, 64, 128), hidden=128, beta=args.beta)
@@ -121,7 +122,7 @@ def main(argv=None):
         "n_val_patches": history["n_val_patches"],
         "best_val_loss": history["best_val_loss"],
         "stop_reason": history["stop_reason"],
-        "history": {k: history[k] for k in ("epoch", "train_loss", "val_loss", "val_recon", "val_kl", "seconds")},
+        "history": {k: v for k, v in history.items() if isinstance(v, list)},
         "vae_config": dataclasses.asdict(vae_config),
         "train_config": dataclasses.asdict(train_config),
         "patch_config": dataclasses.asdict(patch_config),

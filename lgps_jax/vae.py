@@ -126,7 +126,9 @@ def loss_terms(
     """Negative ELBO of a batch (N, P, P, C), averaged over the batch.
 
     Reconstruction is the per-patch sum of squared errors (a unit-variance Gaussian decoder up to
-    a factor 1/2), the KL term is the closed form against N(0, I).
+    a factor 1/2), the KL term is the closed form against N(0, I). ``logvar_max`` and
+    ``mean_abs_max`` (the batch's largest log-variance and largest ``|mean|``) tell a posterior
+    that drifts away from one that is calm while a few training steps spike.
     """
     model = nnx.merge(graphdef, params)
     mean, logvar = model.encoder(patches)
@@ -135,7 +137,8 @@ def loss_terms(
     sse = jnp.sum(jnp.square(recon - patches), axis=(1, 2, 3))
     kl = 0.5 * jnp.sum(jnp.exp(logvar) + jnp.square(mean) - 1.0 - logvar, axis=-1)
     recon_mean, kl_mean = jnp.mean(sse), jnp.mean(kl)
-    return {"loss": recon_mean + beta * kl_mean, "recon": recon_mean, "kl": kl_mean}
+    return {"loss": recon_mean + beta * kl_mean, "recon": recon_mean, "kl": kl_mean,
+            "logvar_max": jnp.max(logvar), "mean_abs_max": jnp.max(jnp.abs(mean))}
 
 
 @partial(jax.jit, static_argnames="config")

@@ -120,7 +120,8 @@ def _eval_batch(params, images, poses, key, *, graphdef, vae_config, patch_confi
 
 def evaluate(params, images, table: PatchTable, vae_config: VAEConfig, patch_config: PatchConfig,
              batch_size: int = 256, seed: int = 0) -> dict[str, float]:
-    """Mean loss terms over a whole table of ``images (S, H, W, 7)`` (a fixed key, so epochs are comparable)."""
+    """Loss terms over a whole table of ``images (S, H, W, 7)`` (a fixed key, so epochs are
+    comparable): means, except the ``*_max`` terms, which are maxima."""
     graphdef = vae_graphdef(vae_config)
     totals, count = {}, 0
     key = jax.random.key(seed)
@@ -130,9 +131,12 @@ def evaluate(params, images, table: PatchTable, vae_config: VAEConfig, patch_con
                             vae_config=vae_config, patch_config=patch_config)
         n = poses.shape[0]
         for k, v in terms.items():
-            totals[k] = totals.get(k, 0.0) + float(v) * n
+            if k.endswith("_max"):
+                totals[k] = max(totals.get(k, -float("inf")), float(v))
+            else:
+                totals[k] = totals.get(k, 0.0) + float(v) * n
         count += n
-    return {k: v / count for k, v in totals.items()}
+    return {k: v if k.endswith("_max") else v / count for k, v in totals.items()}
 
 
 def train_vae(
@@ -176,7 +180,8 @@ def train_vae(
         optimizer = optax.chain(optax.clip_by_global_norm(train_config.clip_norm), optimizer)
     opt_state = optimizer.init(params)
     state = {"params": params, "opt_state": opt_state, "best_params": params}
-    history = {"epoch": [], "train_loss": [], "val_loss": [], "val_recon": [], "val_kl": [], "seconds": []}
+    history = {k: [] for k in ("epoch", "train_loss", "train_loss_max", "val_loss", "val_recon", "val_kl",
+                               "val_logvar_max", "val_mean_abs_max", "seconds")}
     start_epoch, best_val, bad_epochs = 0, float("inf"), 0
     meta_expected = {"vae_config": dataclasses.asdict(vae_config), "train_config": dataclasses.asdict(train_config),
                      "patch_config": dataclasses.asdict(patch_config)}
@@ -222,10 +227,12 @@ def train_vae(
         losses = [np.asarray(jnp.stack(losses))]
         val = evaluate(params, images, val_table, vae_config, patch_config)
         train_loss = float(np.concatenate(losses).mean())
+        for k, v in (("epoch", epoch), ("train_loss", train_loss), ("train_loss_max", float(np.max(losses))),
+                     ("val_loss", val["loss"]),
+                     ("val_recon", val["recon"]), ("val_kl", val["kl"]), ("val_logvar_max", val["logvar_max"]),
+                     ("val_mean_abs_max", val["mean_abs_max"]), ("seconds", time.perf_counter() - t0)):
+            history[k].append(v)
         if not (np.isfinite(train_loss) and np.isfinite(val["loss"])):
-            for k, v in (("epoch", epoch), ("train_loss", train_loss), ("val_loss", val["loss"]),
-                         ("val_recon", val["recon"]), ("val_kl", val["kl"]), ("seconds", time.perf_counter() - t0)):
-                history[k].append(v)
             stop_reason = f"non-finite loss at epoch {epoch} (train {train_loss}, validation {val['loss']})"
             warnings.warn(f"train_vae: {stop_reason}; keeping the weights of the best epoch "
                           f"(validation loss {best_val:.2f})", RuntimeWarning, stacklevel=2)
@@ -235,9 +242,6 @@ def train_vae(
         bad_epochs = 0 if improved else bad_epochs + 1
         state = {"params": params, "opt_state": opt_state,
                  "best_params": params if improved else state["best_params"]}
-        for k, v in (("epoch", epoch), ("train_loss", train_loss), ("val_loss", val["loss"]),
-                     ("val_recon", val["recon"]), ("val_kl", val["kl"]), ("seconds", time.perf_counter() - t0)):
-            history[k].append(v)
         if progress:
             tqdm.write(f"epoch {epoch}: train {train_loss:.2f}  val {val['loss']:.2f} "
                        f"(recon {val['recon']:.2f}, kl {val['kl']:.2f})  {history['seconds'][-1]:.1f}s"

@@ -5,14 +5,15 @@ from __future__ import annotations
 import os
 
 import jax
+from flax import nnx
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from lgps_jax import checkpoint, vae_training
 from lgps_jax.patches import PatchConfig, extract_patches
-from lgps_jax.vae import VAEConfig, encode, init_vae, reconstruct
-from lgps_jax.vae_training import TrainConfig, load_model, save_model, train_vae, _cut
+from lgps_jax.vae import VAEConfig, encode, init_vae, loss_terms, reconstruct
+from lgps_jax.vae_training import PatchTable, TrainConfig, evaluate, load_model, save_model, train_vae, _cut
 
 TINY = VAEConfig(patch_size=16, widths=(8, 16), hidden=32, latent_dim=4)
 TINY_PATCH = PatchConfig(size=16, scale=2.0)
@@ -123,6 +124,27 @@ def test_a_diverged_epoch_never_overwrites_the_last_good_checkpoint(tmp_path, mo
     monkeypatch.setattr(vae_training, "evaluate", real)
     _, plain = train_vae(images, cands, TINY, config, TINY_PATCH, progress=False)
     assert plain["stop_reason"] == "max_epochs" and plain["epoch"] == [0, 1, 2, 3]
+
+
+def test_posterior_extremes_are_reported_per_batch_and_as_maxima_over_a_table():
+    """What tells a drifting posterior from a calm one spiking in single steps (GPU.md)."""
+    images, cands = _data()
+    graphdef, params = init_vae(TINY)
+    table = PatchTable(cands[:40])
+    patches = _cut(images, jnp.asarray(table.poses), TINY_PATCH)
+    mean, logvar = nnx.merge(graphdef, params).encoder(patches)
+    whole = loss_terms(graphdef, params, patches, jax.random.key(0), 1.0)
+    assert float(whole["logvar_max"]) == pytest.approx(float(logvar.max()), rel=1e-5)
+    assert float(whole["mean_abs_max"]) == pytest.approx(float(jnp.abs(mean).max()), rel=1e-5)
+    # Over a table in batches: maxima stay maxima, the loss terms are means.
+    batched = evaluate(params, images, table, TINY, TINY_PATCH, batch_size=16)
+    assert batched["logvar_max"] == pytest.approx(float(logvar.max()), rel=1e-5)
+    assert batched["mean_abs_max"] == pytest.approx(float(jnp.abs(mean).max()), rel=1e-5)
+    assert batched["kl"] < batched["loss"]  # a mean of per-patch terms, not a sum over batches
+    config = TrainConfig(batch_size=16, max_epochs=2, min_train_patches=320, patience=10)
+    _, history = train_vae(images, cands, TINY, config, TINY_PATCH, progress=False)
+    assert all(m >= t for m, t in zip(history["train_loss_max"], history["train_loss"]))
+    assert len(history["val_logvar_max"]) == len(history["val_mean_abs_max"]) == 2
 
 
 def test_model_round_trip_and_bad_files(tmp_path):
