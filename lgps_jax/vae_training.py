@@ -192,7 +192,9 @@ def train_vae(
             raise checkpoint.CheckpointError(
                 f"checkpoint {checkpoint_path} was written for other configs ({saved}); expected {meta_expected}"
             )
-        history, start_epoch = meta["history"], meta["epoch"] + 1
+        start_epoch = meta["epoch"] + 1
+        # States saved before a history list existed resume with NaN for its earlier epochs.
+        history = {k: meta["history"].get(k, [float("nan")] * start_epoch) for k in history} | meta["history"]
         best_val, bad_epochs = meta["best_val"], meta["bad_epochs"]
 
     images = jnp.asarray(images, jnp.float32)

@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import json
 import os
 
 import jax
-from flax import nnx
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from flax import nnx, serialization
 
 from lgps_jax import checkpoint, vae_training
 from lgps_jax.patches import PatchConfig, extract_patches
@@ -74,6 +75,24 @@ def test_training_decreases_validation_loss_and_resumes(tmp_path):
         train_vae(images, cands, TINY, more, TINY_PATCH, checkpoint_path=ck, progress=False)
     _, resumed = train_vae(images, cands, TINY, config, TINY_PATCH, checkpoint_path=ck, progress=False)
     assert resumed["epoch"] == [0, 1, 2]  # nothing left to do: the saved history comes back
+
+
+def test_a_state_saved_before_the_extremes_were_recorded_still_resumes(tmp_path):
+    images, cands = _data()
+    ck = tmp_path / "state.msgpack"
+    config = TrainConfig(batch_size=16, max_epochs=2, min_train_patches=320, patience=10)
+    first = TrainConfig(**{**config.__dict__, "max_epochs": 1})
+    train_vae(images, cands, TINY, first, TINY_PATCH, checkpoint_path=ck, progress=False)
+    # Rewrite its meta as an older version wrote it: no extremes, no train_loss_max.
+    payload = serialization.msgpack_restore(ck.read_bytes())
+    meta = json.loads(payload["meta"])
+    old = {k: meta["history"][k] for k in ("epoch", "train_loss", "val_loss", "val_recon", "val_kl", "seconds")}
+    payload["meta"] = json.dumps({**meta, "history": old, "train_config": {**meta["train_config"], "max_epochs": 2}})
+    ck.write_bytes(serialization.msgpack_serialize(payload))
+    _, history = train_vae(images, cands, TINY, config, TINY_PATCH, checkpoint_path=ck, progress=False)
+    assert history["epoch"] == [0, 1]
+    assert np.isnan(history["train_loss_max"][0]) and np.isfinite(history["train_loss_max"][1])
+    assert history["train_loss"][0] == old["train_loss"][0]
 
 
 def test_gradient_clipping_is_a_no_op_above_the_norm_and_still_trains_below_it():
