@@ -123,20 +123,18 @@ def evaluate(params, images, table: PatchTable, vae_config: VAEConfig, patch_con
     """Loss terms over a whole table of ``images (S, H, W, 7)`` (a fixed key, so epochs are
     comparable): means, except the ``*_max`` terms, which are maxima."""
     graphdef = vae_graphdef(vae_config)
-    totals, count = {}, 0
+    sums, maxima = {}, {}
     key = jax.random.key(seed)
     for start in range(0, len(table), batch_size):
         poses = jnp.asarray(table.poses[start : start + batch_size])
-        terms = _eval_batch(params, images, poses, key, graphdef=graphdef,
-                            vae_config=vae_config, patch_config=patch_config)
-        n = poses.shape[0]
+        terms = jax.device_get(_eval_batch(params, images, poses, key, graphdef=graphdef,
+                                           vae_config=vae_config, patch_config=patch_config))
         for k, v in terms.items():
             if k.endswith("_max"):
-                totals[k] = max(totals.get(k, -float("inf")), float(v))
+                maxima[k] = max(maxima.get(k, -float("inf")), float(v))
             else:
-                totals[k] = totals.get(k, 0.0) + float(v) * n
-        count += n
-    return {k: v if k.endswith("_max") else v / count for k, v in totals.items()}
+                sums[k] = sums.get(k, 0.0) + float(v) * len(poses)
+    return {**{k: v / len(table) for k, v in sums.items()}, **maxima}
 
 
 def train_vae(
@@ -226,10 +224,10 @@ def train_vae(
             losses.append(loss)
             if i % 50 == 0:
                 bar.set_postfix(loss=f"{float(loss):.1f}")
-        losses = [np.asarray(jnp.stack(losses))]
+        losses = np.asarray(jnp.stack(losses))
         val = evaluate(params, images, val_table, vae_config, patch_config)
-        train_loss = float(np.concatenate(losses).mean())
-        for k, v in (("epoch", epoch), ("train_loss", train_loss), ("train_loss_max", float(np.max(losses))),
+        train_loss = float(losses.mean())
+        for k, v in (("epoch", epoch), ("train_loss", train_loss), ("train_loss_max", float(losses.max())),
                      ("val_loss", val["loss"]),
                      ("val_recon", val["recon"]), ("val_kl", val["kl"]), ("val_logvar_max", val["logvar_max"]),
                      ("val_mean_abs_max", val["mean_abs_max"]), ("seconds", time.perf_counter() - t0)):
