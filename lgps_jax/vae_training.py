@@ -59,6 +59,15 @@ class TrainConfig:
     seed: int = 0
 
 
+# How long a run may go on is not part of what it trains: a saved state resumes under a longer budget.
+_BUDGET_FIELDS = ("max_epochs", "patience", "max_seconds")
+
+
+def _without_budget(meta: dict) -> dict:
+    train = {k: v for k, v in meta["train_config"].items() if k not in _BUDGET_FIELDS}
+    return {**meta, "train_config": train}
+
+
 @dataclasses.dataclass(frozen=True)
 class PatchTable:
     """Poses of the training patches: ``poses (P, 4)`` float32 [scene index, x, y, theta]."""
@@ -159,7 +168,8 @@ def train_vae(
       images: ``(S, H, W, 7)`` scene images from ``make_image7``.
       candidates: ``(C, 4)`` [scene index, x, y, theta] candidate poses.
       checkpoint_path: where the training state is saved after every epoch; with ``resume`` an
-        existing file there is loaded and training continues from it.
+        existing file there is loaded and training continues from it. Its configs must equal these
+        but for the budget (``max_epochs``, ``patience``, ``max_seconds``), so a run can be extended.
     """
     if images.ndim != 4 or images.shape[-1] != vae_config.channels:
         raise ValueError(f"train_vae: images have shape {images.shape}; expected (S, H, W, {vae_config.channels})")
@@ -186,7 +196,7 @@ def train_vae(
     if checkpoint_path is not None and resume and Path(checkpoint_path).exists():
         state, meta = checkpoint.load(checkpoint_path, TRAIN_STATE_KIND, state)
         saved = {k: meta[k] for k in meta_expected}
-        if not json_equal(saved, meta_expected):
+        if not json_equal(_without_budget(saved), _without_budget(meta_expected)):
             raise checkpoint.CheckpointError(
                 f"checkpoint {checkpoint_path} was written for other configs ({saved}); expected {meta_expected}"
             )

@@ -69,12 +69,17 @@ def test_training_decreases_validation_loss_and_resumes(tmp_path):
     assert history["n_train_patches"] >= 320
     assert history["val_loss"][-1] < history["val_loss"][0]
     assert history["epoch"] == [0, 1, 2]
-    # Resuming with more epochs continues from the saved state instead of starting over.
-    more = TrainConfig(batch_size=16, max_epochs=4, min_train_patches=320, patience=10)
+    _, again = train_vae(images, cands, TINY, config, TINY_PATCH, checkpoint_path=ck, progress=False)
+    assert again["epoch"] == [0, 1, 2]  # nothing left to do: the saved history comes back
+    # Another learning rate would train another model: refused.
+    other = TrainConfig(**{**config.__dict__, "learning_rate": 3e-4})
     with pytest.raises(checkpoint.CheckpointError, match="other configs"):
-        train_vae(images, cands, TINY, more, TINY_PATCH, checkpoint_path=ck, progress=False)
-    _, resumed = train_vae(images, cands, TINY, config, TINY_PATCH, checkpoint_path=ck, progress=False)
-    assert resumed["epoch"] == [0, 1, 2]  # nothing left to do: the saved history comes back
+        train_vae(images, cands, TINY, other, TINY_PATCH, checkpoint_path=ck, progress=False)
+    # A longer budget continues from the saved state instead of starting over.
+    more = TrainConfig(**{**config.__dict__, "max_epochs": 4, "patience": 20, "max_seconds": 1e6})
+    _, resumed = train_vae(images, cands, TINY, more, TINY_PATCH, checkpoint_path=ck, progress=False)
+    assert resumed["epoch"] == [0, 1, 2, 3]
+    assert resumed["val_loss"][:3] == history["val_loss"]
 
 
 def test_a_state_saved_before_the_extremes_were_recorded_still_resumes(tmp_path):
