@@ -73,9 +73,10 @@ class GPConfig:
         replicates (``experiments/results/selection_rules/pooled.json``; ``lcb_sd = 2`` picked on
         replicates 0-4) the bound gains 45 choices and loses 22 (p = 0.007; 33 / 17 on the 15 it was
         not picked on), and on the simulated hammer, two labels, it chose the preferred part in
-        21 of 21 views in each of 10 trials against 18.7 on average for the probability. On the
-        simulated sweep it gains with few labels (4-24: 32 / 11, p = 0.002) and loses with more
-        (28-all: 22 / 73, p = 1e-7), where the probability is the better rule (README).
+        21 of 21 views in each of 10 trials against 20.7 on average for the probability (18.7 with
+        the simulation VAE before the committed one). On the simulated sweep it gains with few
+        labels (4-24: 58 / 11, p = 8e-9) and ties with more (28-all: 43 / 31, p = 0.2;
+        ``experiments/results/sim_selection_paired.json``).
       lcb_sd: standard deviations below the mean for ``selection="lcb"``.
     """
 
