@@ -68,11 +68,11 @@ def sim_camera(scenes):
 
     A simulated scene is one with ``<id>sim.json`` beside its RGB; a dataset mixing both kinds is an error.
     """
-    from lgps_jax.sim.camera import Camera
-
     sim = [(Path(s.path).parent / f"{s.scene_id}sim.json").is_file() for s in scenes]
     if not any(sim):
-        return None
+        return None  # before importing lgps_jax.sim: Cornell work needs no MuJoCo
+    from lgps_jax.sim.camera import Camera
+
     if not all(sim):
         cornell = [s.scene_id for s, k in zip(scenes, sim) if not k]
         raise ValueError(f"{Path(scenes[0].path).parent}: scenes {cornell[:5]}{'...' if len(cornell) > 5 else ''} "

@@ -6,6 +6,9 @@ from __future__ import annotations
 import dataclasses
 import json
 import shutil
+import subprocess
+import sys
+from pathlib import Path
 
 import lgps_jax.sim  # noqa: F401  (MUJOCO_GL before mujoco)  # isort: skip
 
@@ -220,3 +223,12 @@ def test_sim_camera_reads_the_dataset_kind(sim_root, tmp_path):
     (mixed / "01" / "pcd0103sim.json").unlink()
     with pytest.raises(ValueError, match=r"scenes \['pcd0103'\] have no sim.json but 5 others do"):
         sim_camera(load_scenes(mixed))
+
+
+def test_sim_camera_of_cornell_scenes_needs_no_mujoco(tmp_path):
+    # The GPU machine has no MuJoCo: training the Cornell VAE there must not import it.
+    (tmp_path / "pcd0100r.png").touch()
+    code = ("import sys, types; from experiments._common import sim_camera; "
+            f"scene = types.SimpleNamespace(path={str(tmp_path / 'pcd0100r.png')!r}, scene_id='pcd0100'); "
+            "assert sim_camera([scene]) is None; assert 'mujoco' not in sys.modules, 'mujoco imported'")
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=Path(__file__).parents[1])
