@@ -5,6 +5,7 @@ from __future__ import annotations
 import gzip
 import json
 import platform
+import time
 import warnings
 import zlib
 from pathlib import Path
@@ -158,6 +159,22 @@ def sign_test_p(gained: int, lost: int) -> float:
     from scipy.stats import binomtest
 
     return float(binomtest(gained, gained + lost, 0.5).pvalue) if gained + lost else 1.0
+
+
+def first_and_median_seconds(fn, repeats: int) -> tuple[float, float]:
+    """Seconds of ``fn()``'s first call (compilation included) and the median of ``repeats`` more,
+    each waited for with ``jax.block_until_ready``."""
+    import jax
+
+    start = time.perf_counter()
+    jax.block_until_ready(fn())
+    first = time.perf_counter() - start
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        jax.block_until_ready(fn())
+        times.append(time.perf_counter() - start)
+    return first, float(np.median(times))
 
 
 def machine_info() -> dict:

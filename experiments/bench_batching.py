@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 from pathlib import Path
 
 import lgps_jax  # noqa: F401  (sets XLA_FLAGS before jax starts)
@@ -35,7 +34,7 @@ import jax.scipy as jsp
 import matplotlib
 import numpy as np
 
-from experiments._common import machine_info
+from experiments._common import first_and_median_seconds, machine_info
 from lgps_jax import gp
 
 matplotlib.use("Agg")
@@ -43,16 +42,6 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 TABLE_BUDGETS = (0, 10, 20, 40, 80, 160, 320, 575)
 CODES_PER_LABEL = 10
-
-
-def _median_seconds(fn, repeats: int) -> float:
-    jax.block_until_ready(fn())  # compiles
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        jax.block_until_ready(fn())
-        times.append(time.perf_counter() - start)
-    return float(np.median(times))
 
 
 def _repeated(piece, inner: int):
@@ -112,14 +101,15 @@ def bench(batch: int, n_codes: int, inner: int, repeats: int, config: gp.GPConfi
     for name, (piece, args) in _step_pieces(config, codes[-1], labels[-1], mask[-1]).items():
         batched = tuple(jnp.broadcast_to(a, (batch,) + a.shape) for a in args)
         one_program, batch_program = _repeated(piece, inner), _repeated(jax.vmap(piece), inner)
-        one = _median_seconds(lambda: one_program(*args), repeats) / inner
-        many = _median_seconds(lambda: batch_program(*batched), repeats) / inner
+        one = first_and_median_seconds(lambda: one_program(*args), repeats)[1] / inner
+        many = first_and_median_seconds(lambda: batch_program(*batched), repeats)[1] / inner
         pieces[name] = {"one_ms": 1e3 * one, "batch_ms": 1e3 * many, "gain": batch * one / many}
 
     fit_one = jax.jit(lambda c, y, m, k: gp.fit(c, y, m, k, config).q.variational_mean.value)
     fit_many = jax.jit(jax.vmap(lambda c, y, m, k: gp.fit(c, y, m, k, config).q.variational_mean.value))
-    loop = _median_seconds(lambda: [fit_one(codes[i], labels[i], mask[i], keys[i]) for i in range(batch)], repeats)
-    sweep = _median_seconds(lambda: fit_many(codes, labels, mask, keys), repeats)
+    loop = first_and_median_seconds(lambda: [fit_one(codes[i], labels[i], mask[i], keys[i]) for i in range(batch)],
+                                    repeats)[1]
+    sweep = first_and_median_seconds(lambda: fit_many(codes, labels, mask, keys), repeats)[1]
     fits = {"loop_s": loop, "vmapped_s": sweep, "gain": loop / sweep,
             "loop_step_ms": 1e3 * loop / batch / config.steps, "vmapped_step_ms": 1e3 * sweep / config.steps}
     return {"pieces": pieces, "fits": fits}

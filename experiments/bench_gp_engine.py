@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import time
 from pathlib import Path
 
 import lgps_jax  # noqa: F401  (sets XLA_FLAGS before jax starts)
@@ -25,25 +24,13 @@ import jax.numpy as jnp
 import matplotlib
 import numpy as np
 
-from experiments._common import machine_info
+from experiments._common import first_and_median_seconds, machine_info
 from lgps_jax import gp
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 ENGINES = {"gpjax_pairwise": "pairwise", "matmul_distances": "matmul"}
-
-
-def _median_seconds(fn, repeats: int) -> tuple[float, float]:
-    start = time.perf_counter()
-    jax.block_until_ready(fn())
-    first = time.perf_counter() - start
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        jax.block_until_ready(fn())
-        times.append(time.perf_counter() - start)
-    return first, float(np.median(times))
 
 
 def bench_size(n: int, config: gp.GPConfig, repeats: int) -> dict:
@@ -56,9 +43,9 @@ def bench_size(n: int, config: gp.GPConfig, repeats: int) -> dict:
         q0, _ = gp._initial_family(codes, mask, jax.random.key(0), engine_config)
         params, static = eqx.partition(q0, eqx.is_inexact_array)
         grad = jax.jit(jax.grad(lambda p: gp.negative_elbo(eqx.combine(p, static), codes, labels, mask)))
-        _, grad_s = _median_seconds(lambda: grad(params), repeats)
+        _, grad_s = first_and_median_seconds(lambda: grad(params), repeats)
 
-        first, fit_s = _median_seconds(lambda: gp.fit(codes, labels, mask, jax.random.key(1), engine_config), repeats)
+        first, fit_s = first_and_median_seconds(lambda: gp.fit(codes, labels, mask, jax.random.key(1), engine_config), repeats)
         out[name] = {"grad_step_ms": 1e3 * grad_s, "fit_s": fit_s, "first_fit_s": first}
     out["fit_speedup"] = out["gpjax_pairwise"]["fit_s"] / out["matmul_distances"]["fit_s"]
     out["grad_speedup"] = out["gpjax_pairwise"]["grad_step_ms"] / out["matmul_distances"]["grad_step_ms"]

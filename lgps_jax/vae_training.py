@@ -237,10 +237,9 @@ def train_vae(
         losses = np.asarray(jnp.stack(losses))
         val = evaluate(params, images, val_table, vae_config, patch_config)
         train_loss = float(losses.mean())
-        for k, v in (("epoch", epoch), ("train_loss", train_loss), ("train_loss_max", float(losses.max())),
-                     ("val_loss", val["loss"]),
-                     ("val_recon", val["recon"]), ("val_kl", val["kl"]), ("val_logvar_max", val["logvar_max"]),
-                     ("val_mean_abs_max", val["mean_abs_max"]), ("seconds", time.perf_counter() - t0)):
+        row = {"epoch": epoch, "train_loss": train_loss, "train_loss_max": float(losses.max()),
+               **{f"val_{k}": v for k, v in val.items()}, "seconds": time.perf_counter() - t0}
+        for k, v in row.items():
             history[k].append(v)
         if not (np.isfinite(train_loss) and np.isfinite(val["loss"])):
             stop_reason = f"non-finite loss at epoch {epoch} (train {train_loss}, validation {val['loss']})"
