@@ -202,7 +202,8 @@ def machine_info() -> dict:
 
 
 def finish_percent_plot(fig, ax, path, xlabel: str, ylabel: str, title: str) -> None:
-    """Labels, 0-100 % axis, grid and legend of a score-vs-labels figure, saved to ``path``."""
+    """Labels, 0-100 % axis, grid and legend of a score-vs-labels axis; the figure is saved to ``path``
+    and closed (``path=None``: left open, for a panel of a larger figure)."""
     import matplotlib.pyplot as plt
 
     ax.set_xlabel(xlabel)
@@ -211,6 +212,8 @@ def finish_percent_plot(fig, ax, path, xlabel: str, ylabel: str, title: str) -> 
     ax.set_ylim(0, 100)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="lower right")
+    if path is None:
+        return
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

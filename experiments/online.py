@@ -19,7 +19,7 @@ Every candidate and label is encoded once; the rest is GP work on codes (one vma
 
 Writes ``experiments/results/online.json`` (``online_sim.json`` on a simulated dataset; ``--tag``)
 ({mode: {"labels", "score_mean", "score_std"}} + ``_meta``: machine, timings, the 80%-level check)
-and the PNG of the same name.
+and the PNG of the same name (``--replot JSON`` redraws it from the JSON alone).
 """
 
 from __future__ import annotations
@@ -57,19 +57,42 @@ def first_reaching(labels, mean, level) -> float | None:
     return float(labels[hit[0]]) if len(hit) else None
 
 
-def plot(results: dict, level: float, path: Path, title: str):
+def plot(payload: dict, path: Path, zoom: int = 40):
+    """Score vs labels of every mode, from a saved ``online.json`` payload.
+
+    Two panels: the first ``zoom`` labels, where the 80 % level is crossed (each mode's first label
+    count at the level is marked), and the whole range.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(8, 5))
-    for name, r in results.items():
-        x, m, s = np.array(r["labels"]), np.array(r["score_mean"]), np.array(r["score_std"])
-        line, = ax.plot(x, m, label=name, lw=1.8, marker="o" if name.startswith("offline") else None, ms=3)
-        ax.fill_between(x, m - s, m + s, color=line.get_color(), alpha=0.15)
-    ax.axhline(level, color="k", ls=":", lw=1, label="80% of offline (all labels)")
-    finish_percent_plot(fig, ax, path, "labels the expert gave", "test scenes right (rectangle metric, %)", title)
+    meta = payload["_meta"]
+    target = meta["target_80"]
+    results = {k: v for k, v in payload.items() if not k.startswith("_")}
+    encoder = Path(meta["encoder"]).name
+    data = "Cornell 01" if meta["dataset"] == "cornell" else "simulated dataset"
+    fig, axes = plt.subplots(1, 2, figsize=(12, 5), gridspec_kw={"width_ratios": [1, 1.4]})
+    for ax, right in zip(axes, (zoom, None)):
+        for name, r in results.items():
+            x, m, s = np.array(r["labels"]), np.array(r["score_mean"]), np.array(r["score_std"])
+            keep = x <= right if right is not None else np.ones(len(x), bool)
+            line, = ax.plot(x[keep], m[keep], label=name, lw=1.8, ms=3,
+                            marker="o" if name.startswith("offline") else None)
+            ax.fill_between(x[keep], (m - s)[keep], (m + s)[keep], color=line.get_color(), alpha=0.15)
+            reached = target["offline_labels"] if name.startswith("offline") else target.get(name)
+            if right is not None and reached is not None and reached <= right:
+                ax.axvline(reached, color=line.get_color(), ls="--", lw=1)
+        ax.axhline(target["level"], color="k", ls=":", lw=1, label=f"80% of offline (all labels): {target['level']:.1f}%")
+        if right is not None:
+            ax.set_xlim(0, right)
+        title = (f"first {right} labels (dashed: first reaching the level)" if right is not None else
+                 f"{data} ({meta['n_scenes']} scenes), {meta['replicates']} replicates, encoder: {encoder}")
+        finish_percent_plot(fig, ax, None, "labels the expert gave", "test scenes right (rectangle metric, %)", title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 def main(argv=None) -> dict:
@@ -97,7 +120,18 @@ def main(argv=None) -> dict:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default=str(REPO / "experiments" / "results"))
     ap.add_argument("--tag", default=None, help="output name (default: online on Cornell, online_sim on sim)")
+    ap.add_argument("--replot", default=None, metavar="JSON",
+                    help="only redraw the PNG beside a saved run's JSON (nothing is computed)")
     args = ap.parse_args(argv)
+    if args.replot is not None:
+        saved = Path(args.replot)
+        try:
+            payload = json.loads(saved.read_text())
+            payload["_meta"]["target_80"]
+        except (OSError, ValueError, KeyError, TypeError) as e:
+            ap.error(f"--replot {saved}: expected a JSON written by this script ({type(e).__name__}: {e})")
+        plot(payload, saved.with_suffix(".png"))
+        return payload
     if args.budget_step is not None and args.budget_step < 1:
         ap.error(f"--budget-step {args.budget_step}: expected at least 1")
 
@@ -174,9 +208,7 @@ def main(argv=None) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     payload = {**results, "_meta": meta}
     (out / f"{tag}.json").write_text(json.dumps(payload, indent=1))
-    data = "Cornell 01" if camera is None else "simulated dataset"
-    plot(results, level, out / f"{tag}.png", f"{data} ({len(scenes)} scenes), {args.replicates} replicates, "
-         f"encoder: {Path(encoder_name).name if Path(encoder_name).is_file() else encoder_name}; 80% level {level:.1f}%")
+    plot(payload, out / f"{tag}.png")
     for name, r in results.items():
         print(f"{name:30s} labels {r['labels'][-1]:6.1f}  final {r['score_mean'][-1]:5.1f} +- {r['score_std'][-1]:4.1f}%")
     print("80% level:", json.dumps(target), "| timings:", json.dumps({k: round(v, 1) for k, v in timings.items()}))

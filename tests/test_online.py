@@ -211,6 +211,14 @@ def test_online_experiment_on_a_simulated_dataset(sim_root, tmp_path):
         np.testing.assert_array_equal(r["final_labels"], 2 * np.asarray(r["final_corrections"]) + queries)
         assert r["labels"][-1] == min(r["final_labels"])
     assert saved["offline (random labels)"]["labels"][-1] > 3 * 4  # "all": every label of the 3 pool scenes
+    # --replot redraws the PNG from the JSON alone; a file it did not write is refused by name.
+    (out / "online_sim.png").unlink()
+    assert experiment.main(["--replot", str(out / "online_sim.json")]) == saved
+    assert (out / "online_sim.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    (out / "other.json").write_text('{"corrections": {}}')
+    with pytest.raises(SystemExit) as exit_info:
+        experiment.main(["--replot", str(out / "other.json")])
+    assert exit_info.value.code == 2 and not (out / "other.png").exists()
 
 
 def test_sim_camera_reads_the_dataset_kind(sim_root, tmp_path):

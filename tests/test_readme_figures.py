@@ -1,4 +1,4 @@
-"""The README's result tables are the committed results' numbers.
+"""The result tables of the README and of ``experiments/RESULTS.md`` are the committed results' numbers.
 
 Each table row whose method is a key of a committed results JSON must show that method's
 ``mean +- std`` (and, on the simulated set, its part-rule mean) at every budget, as the scripts
@@ -17,6 +17,8 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 README = (REPO / "README.md").read_text()
 RESULTS = REPO / "experiments" / "results"
+# The README's headline tables and the full record's copies of them.
+DOCUMENTS = {"README.md": README, "experiments/RESULTS.md": (REPO / "experiments" / "RESULTS.md").read_text()}
 
 
 def _tables(header_start: str, text: str = README) -> list[list[list[str]]]:
@@ -65,16 +67,18 @@ def _check(tables, summaries, cell) -> int:
     return checked
 
 
-def test_cornell_tables_match_the_committed_sweeps():
-    tables = _tables("| method | 0 | 10 | 20 | 40 | 80 | 160 | 320 | all")
+@pytest.mark.parametrize("document", DOCUMENTS)
+def test_cornell_tables_match_the_committed_sweeps(document):
+    tables = _tables("| method | 0 | 10 | 20 | 40 | 80 | 160 | 320 | all", DOCUMENTS[document])
     assert len(tables) == 2  # the LGPS sweep and the baselines
     summaries = [json.loads((RESULTS / f).read_text()) for f in ("cornell_sweep.json", "baselines_sweep.json")]
     # LGPS, Ours-LR and random in both tables; Ours-CNN, GG-CNN and GR-ConvNet in the second.
     assert _check(tables, summaries, _cell) == (3 + 6) * 8
 
 
-def test_simulated_set_table_matches_the_committed_sweep():
-    tables = _tables("| method | 4 labels | 24 labels | 96 labels | all labels")
+@pytest.mark.parametrize("document", DOCUMENTS)
+def test_simulated_set_table_matches_the_committed_sweep(document):
+    tables = _tables("| method | 4 labels | 24 labels | 96 labels | all labels", DOCUMENTS[document])
     assert len(tables) == 1
     summary = json.loads((RESULTS / "sim_sweep.json").read_text())
     checked = _check(tables, [summary], lambda row: f"{_cell(row)} / {row['part_rule_mean']:.1f}")
@@ -91,7 +95,37 @@ def test_a_stale_cell_fails_the_check(shown):
         _check(_tables("| method | 10", text), [summary], _cell)
 
 
-def test_every_checked_method_has_a_row():
-    rows = {row[0] for table in _tables("| method | 0 | 10 |") for row in table[1:]}
+@pytest.mark.parametrize("document", DOCUMENTS)
+def test_every_checked_method_has_a_row(document):
+    text = DOCUMENTS[document]
+    rows = {row[0] for table in _tables("| method | 0 | 10 |", text) for row in table[1:]}
     assert {"LGPS", "Ours-LR", "random", "Ours-CNN", "GG-CNN", "GR-ConvNet"} <= rows
-    assert re.search(r"\| GR-ConvNet \|.*not run", README) is None  # every cell of the baselines has run
+    assert re.search(r"\| GR-ConvNet \|.*not run", text) is None  # every cell of the baselines has run
+
+
+def test_the_headline_table_is_the_committed_results():
+    (table,) = _tables("| | lgps_jax | reference")
+    shown = {row[0]: row[1] for row in table[1:]}
+    load = lambda name: json.loads((RESULTS / name).read_text())  # noqa: E731
+    full, baselines, sim = load("cornell_full_sweep.json"), load("baselines_sweep.json"), load("sim_sweep.json")
+    online = {kind: load(f"{name}.json")["_meta"]["target_80"] for kind, name in (("Cornell", "online"),
+                                                                                  ("simulated", "online_sim"))}
+    ratio = load("cornell_sweep.json")["_meta"]["timings"]["LGPS"]["speedup"]
+    expected = {
+        "Cornell, LGPS, test scenes right @20 labels": f"{full['LGPS']['20']['mean']:.1f} %",
+        "Cornell, LGPS @70 labels": f"{full['LGPS']['70']['mean']:.1f} %",
+        "Cornell, LGPS @340 labels": f"{full['LGPS']['340']['mean']:.1f} %",
+        "Cornell, 0 labels (a random candidate)": f"{full['LGPS']['0']['mean']:.1f} %",
+        "GR-ConvNet / GG-CNN on the same 80 labels":
+            f"{baselines['GR-ConvNet']['80']['mean']:.1f} / {baselines['GG-CNN']['80']['mean']:.1f} %",
+        "label-budget sweep: one vmapped call vs a loop of fits": f"{ratio:.2f}x CPU",
+        "online: labels to the offline 80 % level, corrections vs random": ", ".join(
+            f"{t['corrections']:.0f} vs {t['offline_labels']:.0f} ({kind})" for kind, t in online.items()),
+        "simulated set, LGPS @24 / @96 labels":
+            f"{sim['LGPS']['24']['mean']:.1f} / {sim['LGPS']['96']['mean']:.1f} %",
+    }
+    for row, cell in expected.items():
+        assert shown[row] == cell or shown[row].startswith(cell + ","), f"README at a glance, {row}: {shown[row]!r}"
+    ratios = ", ".join(f"{t['corrections_ratio']:.2f}" for t in online.values())
+    assert f"**missed** ({ratios})" in dict((r[0], r[3]) for r in table[1:])[
+        "online: labels to the offline 80 % level, corrections vs random"]
