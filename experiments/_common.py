@@ -111,7 +111,8 @@ def scene_candidates(scenes, cache: str | Path | None = None, root: str | Path |
     bg = cornell_background_dir(root or DEFAULT_CORNELL)
     config = CandidateConfig(background_dir=str(bg) if bg else None)
     # GrabCut draws from OpenCV's process-wide RNG: seed 0 is the state a fresh process starts in,
-    # so the candidates do not depend on GrabCut calls made earlier in this process (README, Notes).
+    # so the candidates do not depend on GrabCut calls made earlier in this process
+    # (experiments/RESULTS.md, Notes).
     cv2.setRNGSeed(0)
     out = []
     for s in scenes:

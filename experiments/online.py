@@ -84,7 +84,8 @@ def plot(payload: dict, path: Path, zoom: int = 40):
             reached = target["offline_labels"] if name.startswith("offline") else target.get(name)
             if right is not None and reached is not None and reached <= right:
                 ax.axvline(reached, color=line.get_color(), ls="--", lw=1)
-        ax.axhline(target["level"], color="k", ls=":", lw=1, label=f"80% of offline (all labels): {target['level']:.1f}%")
+        ax.axhline(target["level"], color="k", ls=":", lw=1,
+                   label=f"80% of offline (all labels): {target['level']:.1f}%")
         if right is not None:
             ax.set_xlim(0, right)
         title = (f"first {right} labels (dashed: first reaching the level)" if right is not None else

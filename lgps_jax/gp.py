@@ -245,7 +245,8 @@ def fit_opening(codes, openings, positive_mask, kernel, config: GPConfig = GPCon
     Log, because an opening is a scale and the rectangle metric compares widths by their ratio
     (IoU): the regressor predicts a geometric mean, which one wide label pulls up less than an
     arithmetic one. On the Cornell every-budget sweep that choice is right on 26 test-scene
-    choices where regression on pixels is wrong, and wrong on 4 (README, label-budget sweep).
+    choices where regression on pixels is wrong, and wrong on 4 (experiments/RESULTS.md, label-budget
+    sweep).
 
     Subset of regressors on ``M = config.num_inducing`` of the positives (a fixed random choice,
     the rest of the ``M`` slots parked far away): the predictive mean uses every positive, in

@@ -1,9 +1,9 @@
-"""Noticing a computation that stops using CPU: the XLA:CPU deadlock of jaxlib 0.10 (README, Notes).
+"""Noticing a computation that stops using CPU: the XLA:CPU deadlock of jaxlib 0.10.
 
-When that deadlock strikes, every thread of the process waits on another and the call never
-returns; a live computation, a compilation or file reading always uses some CPU time. A watchdog
-thread samples the process's CPU time (all threads) and calls back once it has stayed idle for a
-while (:func:`cpu_stall_guard`); a script's entry point restarts itself then
+When that deadlock strikes (experiments/RESULTS.md, Notes), every thread of the process waits on
+another and the call never returns; a live computation, a compilation or file reading always uses
+some CPU time. A watchdog thread samples the process's CPU time (all threads) and calls back once it
+has stayed idle for a while (:func:`cpu_stall_guard`); a script's entry point restarts itself then
 (:func:`restart_on_cpu_stall`): the experiments are seeded, so a rerun gives the same figures.
 """
 
@@ -70,7 +70,7 @@ def restart_on_cpu_stall(restarts: int = 2, seconds: float = 120.0, poll: float 
     def on_stall(idle: float) -> None:
         sys.stdout.flush()
         why = (f"lgps_jax: no CPU time used for {idle:.0f} s: the XLA:CPU deadlock of jaxlib 0.10 "
-               "(README, Notes)")
+               "(experiments/RESULTS.md, Notes)")
         if done >= restarts:
             print(f"{why}; still there after {done} restarts, giving up", file=sys.stderr, flush=True)
             os._exit(3)

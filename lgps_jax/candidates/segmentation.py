@@ -80,7 +80,8 @@ def grabcut(rgb: np.ndarray, seeds: np.ndarray, component: np.ndarray, config: C
     bgd_model = np.zeros((1, 65), np.float64)
     fgd_model = np.zeros((1, 65), np.float64)
     # GrabCut's colour models are OpenCV's BGR-agnostic GMMs; the channel order does not matter.
-    # It seeds them from OpenCV's global RNG, so a mask depends on earlier calls (README, Notes).
+    # It seeds them from OpenCV's global RNG, so a mask depends on earlier calls
+    # (experiments/RESULTS.md, Notes).
     cv2.grabCut(
         np.ascontiguousarray(rgb[y0:y1, x0:x1]), crop, None, bgd_model, fgd_model,
         config.grabcut_iterations, cv2.GC_INIT_WITH_MASK,
