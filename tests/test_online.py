@@ -180,7 +180,7 @@ def sim_root(menagerie_root, tmp_path_factory):
     return root
 
 
-def test_online_experiment_on_a_simulated_dataset(sim_root, tmp_path):
+def test_online_experiment_on_a_simulated_dataset(sim_root, tmp_path, capsys):
     from experiments import online as experiment
     from lgps_jax.sweep import ALL
 
@@ -219,6 +219,7 @@ def test_online_experiment_on_a_simulated_dataset(sim_root, tmp_path):
     with pytest.raises(SystemExit) as exit_info:
         experiment.main(["--replot", str(out / "other.json")])
     assert exit_info.value.code == 2 and not (out / "other.png").exists()
+    assert f"--replot {out / 'other.json'}: expected a JSON written by this script" in capsys.readouterr().err
 
 
 def test_sim_camera_reads_the_dataset_kind(sim_root, tmp_path):
