@@ -216,6 +216,7 @@ def select(scene: Scene, model: LGPSModel, candidate_config: CandidateConfig | N
            seed: int = 0) -> Selection:
     """Chooses the grasp the expert would choose on ``scene``.
 
+    The candidates come from ``lgps_jax.candidates.generate`` (see there for OpenCV's RNG).
     Raises ``lgps_jax.candidates.NoObjectError`` when the generator finds no object (or no candidate).
     """
     from lgps_jax.candidates import NoObjectError

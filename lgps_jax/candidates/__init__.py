@@ -21,6 +21,11 @@ def generate(rgb: np.ndarray, depth: np.ndarray, config: CandidateConfig | None 
 
     ``theta`` is the closing axis in ``lgps_jax.geometry``'s convention. Raises ``NoObjectError``
     when no object is found and ``ValueError`` on bad input.
+
+    ``seed`` draws the angle jitter; GrabCut's colour models come from OpenCV's process-wide RNG, so
+    after other GrabCut calls in the same process a scene's candidates can differ slightly. Call
+    ``cv2.setRNGSeed(0)`` first to get the candidates a fresh process gets (experiments/RESULTS.md,
+    Notes).
     """
     return EdgeSkeletonGenerator(CandidateConfig() if config is None else config)(rgb, depth, seed)
 
