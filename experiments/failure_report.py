@@ -8,7 +8,8 @@ For every wrong prediction of a predictions file (``cornell_predictions.jsonl`` 
   * the distance (px) from its centre to the nearest positive's and the angle (degrees) to that one;
 and for every cell, how the score moves with the opening alone: the % right if every prediction's
 opening were scaled by 0.8 ... 1.2 (the metric's sensitivity, measured on the test scenes, so a
-diagnostic and not a way to choose the opening).
+diagnostic and not a way to choose the opening); and, from ``--min-budget`` labels on, which test
+objects (``objects.csv``) the wrong choices fall on.
 Writes ``experiments/results/failure_report.json``.
 
     python -m experiments.failure_report [--predictions experiments/results/cornell_predictions.jsonl]
@@ -17,6 +18,7 @@ Writes ``experiments/results/failure_report.json``.
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 from collections import defaultdict
 from pathlib import Path
@@ -26,7 +28,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from experiments._common import REPO, load_scenes, read_prediction_rows
+from experiments._common import DEFAULT_CORNELL, REPO, load_scenes, read_prediction_rows
 from lgps_jax.metrics import angle_difference, rectangle_match
 from lgps_jax.sweep import pad_rows
 
@@ -86,25 +88,60 @@ def report(rows: list[dict], positives: dict[str, np.ndarray]) -> dict:
     return dict(out)
 
 
+def wrong_by_object(rows: list[dict], object_of: dict[str, int], names: dict[int, str], min_budget: int) -> dict:
+    """Wrong choices per test object over the budgets from ``min_budget`` labels on (and ``"all"``):
+    ``{method: [{"object_id", "object", "choices", "wrong", "wrong_by_scene"}]}``, most wrong first."""
+    out: dict = {}
+    for method in sorted({r["method"] for r in rows}):
+        per: dict = defaultdict(lambda: {"choices": 0, "wrong": 0, "wrong_by_scene": defaultdict(int)})
+        for r in rows:
+            if r["method"] != method or (r["budget"] != "all" and int(r["budget"]) < min_budget):
+                continue
+            o = per[object_of[r["scene"]]]
+            o["choices"] += 1
+            o["wrong"] += not r["correct"]
+            o["wrong_by_scene"][r["scene"]] += not r["correct"]
+        out[method] = sorted(({"object_id": k, "object": names.get(k, str(k)), "choices": v["choices"],
+                               "wrong": v["wrong"], "wrong_by_scene": dict(sorted(v["wrong_by_scene"].items()))}
+                              for k, v in per.items()), key=lambda o: (-o["wrong"], o["object_id"]))
+    return out
+
+
+def object_names(path: Path) -> dict[int, str]:
+    """``{object_id: object_name}`` of Cornell's ``objects.csv`` (empty where it has no name column)."""
+    with path.open(newline="") as handle:
+        return {int(row["object_id"]): row.get("object_name") or row["object_id"] for row in csv.DictReader(handle)}
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--predictions", type=Path, default=REPO / "experiments" / "results" / "cornell_predictions.jsonl")
-    ap.add_argument("--root", default=str(REPO.parent / "shared" / "data" / "cornell"))
+    ap.add_argument("--root", default=str(DEFAULT_CORNELL))
     ap.add_argument("--methods", default="LGPS")
+    ap.add_argument("--min-budget", type=int, default=110,
+                    help="wrong choices per test object over the budgets from this many labels on (and all)")
     ap.add_argument("--out", type=Path, default=REPO / "experiments" / "results" / "failure_report.json")
     args = ap.parse_args(argv)
     methods = set(args.methods.split(","))
     rows = [r for r in read_prediction_rows(args.predictions) if r["method"] in methods]
-    positives = {s.scene_id: s.positives for s in load_scenes(args.root)}
+    scenes = load_scenes(args.root)
+    positives = {s.scene_id: s.positives for s in scenes}
     result = report(rows, positives)
+    by_object = wrong_by_object(rows, {s.scene_id: s.object_id for s in scenes},
+                                object_names(Path(args.root) / "objects.csv"), args.min_budget)
     for method, budgets in result.items():
         for budget, c in budgets.items():
             print(f"{method:6s} {budget:>4s}: {c['wrong']:3d} wrong of {c['n']}, {c['opening_fixable']} fixed by a "
                   f"positive's opening; nearest positive {c['distance_px_median'] or 0:.1f} px, {c['angle_deg_median'] or 0:.1f} deg "
                   f"(median); openings x{'/'.join(map(str, OPENING_SCALES))}: "
                   + " / ".join(f"{a:.1f}" for a in c["accuracy_by_opening_scale"].values()) + " %")
-    args.out.write_text(json.dumps({"predictions": str(args.predictions.relative_to(REPO) if args.predictions.is_relative_to(REPO)
-                                                       else args.predictions), "cells": result}, indent=1))
+    for method, objects in by_object.items():
+        total = sum(o["wrong"] for o in objects)
+        print(f"{method}, from {args.min_budget} labels on: {total} wrong; by test object: "
+              + ", ".join(f"{o['object']} {o['wrong']}/{o['choices']}" for o in objects if o["wrong"]))
+    source = args.predictions.relative_to(REPO) if args.predictions.is_relative_to(REPO) else args.predictions
+    args.out.write_text(json.dumps({"predictions": str(source), "cells": result, "min_budget": args.min_budget,
+                                    "wrong_by_object": by_object}, indent=1))
     print(f"wrote {args.out}")
 
 

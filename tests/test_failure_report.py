@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from experiments.failure_report import OPENING_SCALES, accuracy_by_opening_scale, miss_geometry, opening_fixable, report
+from experiments.failure_report import (OPENING_SCALES, accuracy_by_opening_scale, miss_geometry, object_names,
+                                        opening_fixable, report, wrong_by_object)
 
 POSITIVE = np.array([[320.0, 240.0, 0.0, 40.0, 20.0]], np.float32)
 
@@ -42,3 +43,21 @@ def test_opening_scale_sweep_rescores_every_prediction_against_its_own_scene():
     np.testing.assert_allclose(acc, [expected[s] for s in OPENING_SCALES], atol=1e-4)
     cell = report([_row("a", 320.0, 0.0, 100.0, False), _row("a", 320.0, 0.0, 40.0, True)], {"a": POSITIVE})["LGPS"]["10"]
     assert cell["accuracy_by_opening_scale"] == {"0.8": 100.0, "0.9": 50.0, "1.0": 50.0, "1.1": 50.0, "1.2": 50.0}
+
+
+def test_wrong_choices_are_counted_per_test_object_from_the_minimum_budget_on(tmp_path):
+    rows = [dict(_row("a", 320.0, 0.0, 40.0, False), budget="100"),  # below the minimum: left out
+            dict(_row("a", 320.0, 0.0, 40.0, False), budget="110"),
+            dict(_row("b", 320.0, 0.0, 40.0, False), budget="all"),
+            dict(_row("b", 320.0, 0.0, 40.0, True), budget="all"),
+            dict(_row("c", 320.0, 0.0, 40.0, True), budget="120"),
+            dict(_row("c", 320.0, 0.0, 40.0, False), budget="120", method="random")]
+    (tmp_path / "objects.csv").write_text("scene,object_id,object_name\na,7,camera\nb,7,camera\nc,2,mug\n")
+    names = object_names(tmp_path / "objects.csv")
+    assert names == {7: "camera", 2: "mug"}
+    out = wrong_by_object(rows, {"a": 7, "b": 7, "c": 2}, names, min_budget=110)
+    assert out["LGPS"] == [
+        {"object_id": 7, "object": "camera", "choices": 3, "wrong": 2, "wrong_by_scene": {"a": 1, "b": 1}},
+        {"object_id": 2, "object": "mug", "choices": 1, "wrong": 0, "wrong_by_scene": {"c": 0}},
+    ]
+    assert out["random"] == [{"object_id": 2, "object": "mug", "choices": 1, "wrong": 1, "wrong_by_scene": {"c": 1}}]
