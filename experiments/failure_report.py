@@ -88,9 +88,11 @@ def report(rows: list[dict], positives: dict[str, np.ndarray]) -> dict:
     return dict(out)
 
 
-def wrong_by_object(rows: list[dict], object_of: dict[str, int], names: dict[int, str], min_budget: int) -> dict:
+def wrong_by_object(rows: list[dict], object_of: dict[str, int | None], names: dict[int, str],
+                    min_budget: int) -> dict:
     """Wrong choices per test object over the budgets from ``min_budget`` labels on (and ``"all"``):
-    ``{method: [{"object_id", "object", "choices", "wrong", "wrong_by_scene"}]}``, most wrong first."""
+    ``{method: [{"object_id", "object", "choices", "wrong", "wrong_by_scene"}]}``, most wrong first
+    (scenes without an object id share ``object_id`` None)."""
     out: dict = {}
     for method in sorted({r["method"] for r in rows}):
         per: dict = defaultdict(lambda: {"choices": 0, "wrong": 0, "wrong_by_scene": defaultdict(int)})
@@ -103,12 +105,16 @@ def wrong_by_object(rows: list[dict], object_of: dict[str, int], names: dict[int
             o["wrong_by_scene"][r["scene"]] += not r["correct"]
         out[method] = sorted(({"object_id": k, "object": names.get(k, str(k)), "choices": v["choices"],
                                "wrong": v["wrong"], "wrong_by_scene": dict(sorted(v["wrong_by_scene"].items()))}
-                              for k, v in per.items()), key=lambda o: (-o["wrong"], o["object_id"]))
+                              for k, v in per.items()), key=lambda o: (-o["wrong"], o["object_id"] is None, o["object_id"] or 0))
     return out
 
 
-def object_names(path: Path) -> dict[int, str]:
-    """``{object_id: object_name}`` of Cornell's ``objects.csv`` (empty where it has no name column)."""
+def object_names(root: Path) -> dict[int, str]:
+    """``{object_id: object_name}`` from the ``objects.csv`` that ``lgps_jax.data.load_cornell`` reads for
+    ``root`` (the id itself where a row has no name; empty without the file)."""
+    path = next((p for p in (root / "objects.csv", root.parent / "objects.csv") if p.is_file()), None)
+    if path is None:
+        return {}
     with path.open(newline="") as handle:
         return {int(row["object_id"]): row.get("object_name") or row["object_id"] for row in csv.DictReader(handle)}
 
@@ -128,7 +134,7 @@ def main(argv=None) -> None:
     positives = {s.scene_id: s.positives for s in scenes}
     result = report(rows, positives)
     by_object = wrong_by_object(rows, {s.scene_id: s.object_id for s in scenes},
-                                object_names(Path(args.root) / "objects.csv"), args.min_budget)
+                                object_names(Path(args.root)), args.min_budget)
     for method, budgets in result.items():
         for budget, c in budgets.items():
             print(f"{method:6s} {budget:>4s}: {c['wrong']:3d} wrong of {c['n']}, {c['opening_fixable']} fixed by a "

@@ -53,11 +53,15 @@ def test_wrong_choices_are_counted_per_test_object_from_the_minimum_budget_on(tm
             dict(_row("c", 320.0, 0.0, 40.0, True), budget="120"),
             dict(_row("c", 320.0, 0.0, 40.0, False), budget="120", method="random")]
     (tmp_path / "objects.csv").write_text("scene,object_id,object_name\na,7,camera\nb,7,camera\nc,2,mug\n")
-    names = object_names(tmp_path / "objects.csv")
-    assert names == {7: "camera", 2: "mug"}
+    (tmp_path / "01").mkdir()
+    names = object_names(tmp_path)
+    assert names == object_names(tmp_path / "01") == {7: "camera", 2: "mug"}  # the dataset or a numbered folder
+    assert object_names(tmp_path / "01" / "nowhere") == {}
     out = wrong_by_object(rows, {"a": 7, "b": 7, "c": 2}, names, min_budget=110)
     assert out["LGPS"] == [
         {"object_id": 7, "object": "camera", "choices": 3, "wrong": 2, "wrong_by_scene": {"a": 1, "b": 1}},
         {"object_id": 2, "object": "mug", "choices": 1, "wrong": 0, "wrong_by_scene": {"c": 0}},
     ]
     assert out["random"] == [{"object_id": 2, "object": "mug", "choices": 1, "wrong": 1, "wrong_by_scene": {"c": 1}}]
+    unknown = wrong_by_object(rows, {"a": None, "b": None, "c": 2}, {}, min_budget=110)["LGPS"]
+    assert [(o["object_id"], o["object"], o["wrong"]) for o in unknown] == [(None, "None", 2), (2, "2", 0)]
