@@ -45,7 +45,8 @@ def bench_size(n: int, config: gp.GPConfig, repeats: int) -> dict:
         grad = jax.jit(jax.grad(lambda p: gp.negative_elbo(eqx.combine(p, static), codes, labels, mask)))
         _, grad_s = first_and_median_seconds(lambda: grad(params), repeats)
 
-        first, fit_s = first_and_median_seconds(lambda: gp.fit(codes, labels, mask, jax.random.key(1), engine_config), repeats)
+        first, fit_s = first_and_median_seconds(
+            lambda: gp.fit(codes, labels, mask, jax.random.key(1), engine_config), repeats)
         out[name] = {"grad_step_ms": 1e3 * grad_s, "fit_s": fit_s, "first_fit_s": first}
     out["fit_speedup"] = out["gpjax_pairwise"]["fit_s"] / out["matmul_distances"]["fit_s"]
     out["grad_speedup"] = out["gpjax_pairwise"]["grad_step_ms"] / out["matmul_distances"]["grad_step_ms"]

@@ -18,7 +18,6 @@ Writes ``experiments/results/failure_report.json``.
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 from collections import defaultdict
 from pathlib import Path
@@ -29,6 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from experiments._common import DEFAULT_CORNELL, REPO, load_scenes, read_prediction_rows
+from lgps_jax.data.cornell import objects_csv, read_object_names
 from lgps_jax.metrics import angle_difference, rectangle_match
 from lgps_jax.sweep import pad_rows
 
@@ -111,12 +111,9 @@ def wrong_by_object(rows: list[dict], object_of: dict[str, int | None], names: d
 
 def object_names(root: Path) -> dict[int, str]:
     """``{object_id: object_name}`` from the ``objects.csv`` that ``lgps_jax.data.load_cornell`` reads for
-    ``root`` (the id itself where a row has no name; empty without the file)."""
-    path = next((p for p in (root / "objects.csv", root.parent / "objects.csv") if p.is_file()), None)
-    if path is None:
-        return {}
-    with path.open(newline="") as handle:
-        return {int(row["object_id"]): row.get("object_name") or row["object_id"] for row in csv.DictReader(handle)}
+    ``root`` (empty without the file)."""
+    path = objects_csv(root)
+    return read_object_names(path) if path.is_file() else {}
 
 
 def main(argv=None) -> None:

@@ -74,21 +74,22 @@ def plot(payload: dict, path: Path, zoom: int = 40):
     encoder = Path(meta["encoder"]).name
     data = "Cornell 01" if meta["dataset"] == "cornell" else "simulated dataset"
     fig, axes = plt.subplots(1, 2, figsize=(12, 5), gridspec_kw={"width_ratios": [1, 1.4]})
-    for ax, right in zip(axes, (zoom, None)):
+    for ax, zoomed in zip(axes, (True, False)):
+        right = zoom if zoomed else np.inf
         for name, r in results.items():
             x, m, s = np.array(r["labels"]), np.array(r["score_mean"]), np.array(r["score_std"])
-            keep = x <= right if right is not None else np.ones(len(x), bool)
+            keep = x <= right
             line, = ax.plot(x[keep], m[keep], label=name, lw=1.8, ms=3,
                             marker="o" if name.startswith("offline") else None)
             ax.fill_between(x[keep], (m - s)[keep], (m + s)[keep], color=line.get_color(), alpha=0.15)
             reached = target["offline_labels"] if name.startswith("offline") else target.get(name)
-            if right is not None and reached is not None and reached <= right:
+            if zoomed and reached is not None and reached <= right:
                 ax.axvline(reached, color=line.get_color(), ls="--", lw=1)
         ax.axhline(target["level"], color="k", ls=":", lw=1,
                    label=f"80% of offline (all labels): {target['level']:.1f}%")
-        if right is not None:
+        if zoomed:
             ax.set_xlim(0, right)
-        title = (f"first {right} labels (dashed: first reaching the level)" if right is not None else
+        title = (f"first {zoom} labels (dashed: first reaching the level)" if zoomed else
                  f"{data} ({meta['n_scenes']} scenes), {meta['replicates']} replicates, encoder: {encoder}")
         finish_percent_plot(fig, ax, None, "labels the expert gave", "test scenes right (rectangle metric, %)", title)
     fig.tight_layout()

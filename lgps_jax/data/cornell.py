@@ -43,12 +43,8 @@ def load_cornell(root: str | Path, scene_ids: Iterable[str] | None = None) -> li
         raise DataError(
             f"{root}: folder not found; expected the Cornell dataset folder or one of its numbered folders"
         )
-    folders = sorted(p for p in root.iterdir() if p.is_dir() and p.name.isdigit())
-    if folders:
-        csv_path = root / "objects.csv"
-    else:
-        folders = [root]
-        csv_path = root.parent / "objects.csv"
+    folders = sorted(p for p in root.iterdir() if p.is_dir() and p.name.isdigit()) or [root]
+    csv_path = objects_csv(root)
     rgb_paths = _scene_rgb_paths(root, folders)
     if isinstance(scene_ids, str):
         raise TypeError(f"scene_ids = {scene_ids!r}; expected a collection of ids such as [{scene_ids!r}]")
@@ -108,8 +104,16 @@ def read_cornell_rects(path: str | Path) -> np.ndarray:
     return rects[finite].astype(np.float32)
 
 
-def read_object_ids(path: str | Path) -> dict[str, int]:
-    """Reads ``objects.csv`` (``scene,object_id,object_name``) into ``{scene_id: object_id}``."""
+def objects_csv(root: str | Path) -> Path:
+    """Where the ``objects.csv`` of a Cornell ``root`` lies: in it when it holds numbered folders
+    (the dataset folder), else beside it (``root`` is one numbered folder)."""
+    root = Path(root)
+    dataset = root.is_dir() and any(p.is_dir() and p.name.isdigit() for p in root.iterdir())
+    return (root if dataset else root.parent) / "objects.csv"
+
+
+def _read_objects(path: str | Path) -> list[tuple[str, int, str | None]]:
+    """``objects.csv`` (``scene,object_id,object_name``) as ``(scene, object_id, object_name or None)`` rows."""
     path = Path(path)
     with require_file(path).open(newline="") as handle:
         reader = csv.DictReader(handle)
@@ -117,15 +121,25 @@ def read_object_ids(path: str | Path) -> dict[str, int]:
             raise DataError(
                 f"{path}: header {reader.fieldnames}; expected columns 'scene,object_id,object_name'"
             )
-        object_ids = {}
+        rows = []
         for row in reader:
             try:
-                object_ids[row["scene"]] = int(row["object_id"])
+                rows.append((row["scene"], int(row["object_id"]), row.get("object_name") or None))
             except (TypeError, ValueError):
                 raise DataError(
                     f"{path}, line {reader.line_num}: object_id {row['object_id']!r}; expected an integer"
                 ) from None
-    return object_ids
+    return rows
+
+
+def read_object_ids(path: str | Path) -> dict[str, int]:
+    """Reads ``objects.csv`` (``scene,object_id,object_name``) into ``{scene_id: object_id}``."""
+    return {scene: object_id for scene, object_id, _ in _read_objects(path)}
+
+
+def read_object_names(path: str | Path) -> dict[int, str]:
+    """Reads ``objects.csv`` into ``{object_id: object_name}`` (the id itself where a row has no name)."""
+    return {object_id: name or str(object_id) for _, object_id, name in _read_objects(path)}
 
 
 def _scene_rgb_paths(root: Path, folders: list[Path]) -> dict[str, Path]:
