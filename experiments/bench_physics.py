@@ -5,7 +5,7 @@
 One hammer scene, ``--batch`` top-down grasps spread over all its parts (the expert's positives and
 negatives, jittered), planned once, executed on each back end from the same settled state with the
 same controls. MJX compile time is measured apart and excluded from its rate. ``--steps N`` cuts the
-plan to its first N steps (for a CPU smoke run; 0 = the whole 3.8 s plan). Prints and saves
+plan to its first N steps (for a CPU smoke run; 0 = the whole 4.4 s plan). Prints and saves
 experiments/results/bench_physics_<backend>.json and .png, with the machine.
 Target on one GPU: 256 grasps in < 5 s with MJX.
 """

@@ -40,7 +40,7 @@ def test_demo_png_and_video(ran):
     assert sheet.shape == (28 + 400, 7 * 400, 3)
     video = cv2.VideoCapture(str(out / "demo.mp4"))
     assert video.isOpened()
-    assert int(video.get(cv2.CAP_PROP_FRAME_COUNT)) == result["video_frames"] == 760 // 8
+    assert int(video.get(cv2.CAP_PROP_FRAME_COUNT)) == result["video_frames"] == 880 // 8
     ok, frame = video.read()
     assert ok and frame.shape == (480, 640, 3) and frame.std() > 10  # a real picture, not a blank
 

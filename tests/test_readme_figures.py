@@ -111,6 +111,10 @@ def test_the_headline_table_is_the_committed_results():
     online = {kind: load(f"{name}.json")["_meta"]["target_80"] for kind, name in (("Cornell", "online"),
                                                                                   ("simulated", "online_sim"))}
     ratio = load("cornell_sweep.json")["_meta"]["timings"]["LGPS"]["speedup"]
+    table_run = load("robot_table.json")
+    hammer = [load(name) for name in ("hammer.json", "hammer_seed100.json")]
+    views = hammer[0]["views"]
+    preferred = [p for run in hammer for p in run["lgps"]["preferred"]]
     expected = {
         "Cornell, LGPS, test scenes right @20 labels": f"{full['LGPS']['20']['mean']:.1f} %",
         "Cornell, LGPS @70 labels": f"{full['LGPS']['70']['mean']:.1f} %",
@@ -123,6 +127,10 @@ def test_the_headline_table_is_the_committed_results():
             f"{t['corrections']:.0f} vs {t['offline_labels']:.0f} ({kind})" for kind, t in online.items()),
         "simulated set, LGPS @24 / @96 labels":
             f"{sim['LGPS']['24']['mean']:.1f} / {sim['LGPS']['96']['mean']:.1f} %",
+        "simulated robot table: rule matched / object lifted":
+            f"{table_run['match_pct']:.0f} / {table_run['lifted_pct']:.1f} %",
+        "simulated hammer: preferred part chosen":
+            f"{views} / {views} in {preferred.count(views)} of {len(preferred)} trials",
     }
     for row, cell in expected.items():
         assert shown[row] == cell or shown[row].startswith(cell + ","), f"README at a glance, {row}: {shown[row]!r}"

@@ -3,7 +3,9 @@
 import lgps_jax  # noqa: F401
 import lgps_jax.sim  # noqa: F401  (sets MUJOCO_GL before mujoco loads)
 
+import jax
 import jax.numpy as jnp
+import mujoco
 import numpy as np
 import pytest
 
@@ -11,7 +13,7 @@ from lgps_jax.sim.drop import settle
 from lgps_jax.sim.execute import execute_c
 from lgps_jax.sim.grasps import WorldGrasp, depth_at, image_to_world, world_to_image
 from lgps_jax.sim.objects import ObjectSpec, Part
-from lgps_jax.sim.plan import batch_planner, make_planner
+from lgps_jax.sim.plan import batch_planner, grasp_targets, make_planner
 from lgps_jax.sim.render import render
 from lgps_jax.sim.rollout import make_rollout_mjx, rollout_c, rollout_mjx
 from lgps_jax.sim.scene import build_scene, reset_data
@@ -33,10 +35,36 @@ def test_plan_shape_and_phases(box_scene):
     # batch of 2 throughout this file, so the planner compiles once
     grasp = WorldGrasp(jnp.array([[0.5, 0.02, 0.05]] * 2), jnp.array([0.0, 0.0]), jnp.array([0.07, 0.07]))
     controls = np.asarray(plan(grasp))
-    assert controls.shape == (2, planner.n_steps, scene.model.nu) == (2, 760, 8)
+    assert controls.shape == (2, planner.n_steps, scene.model.nu) == (2, 880, 8)
     np.testing.assert_allclose(controls[0, 0, :7], planner.home, atol=0.02)  # starts at home
     assert controls[0, planner.lift_step - 150, 7] == pytest.approx(0.035)  # open to half the opening
     assert controls[0, planner.lift_step, 7] == 0.0  # then shut
+
+
+def test_gripper_settles_on_its_targets(box_scene):
+    """Gravity-compensated servos reach each settled pose to within a millimetre (uncompensated they
+    hang 14-24 mm off); the object alone stays under gravity."""
+    scene, data0, planner, plan = box_scene
+    robot = np.arange(1, scene.model.nbody) != scene.object_body
+    np.testing.assert_array_equal(scene.model.body_gravcomp[1:], robot.astype(float))
+    # in free air, away from the box at (0.5, 0.02)
+    grasps = WorldGrasp(jnp.array([[0.42, -0.12, 0.06], [0.58, 0.14, 0.03]]), jnp.array([0.0, 1.2]),
+                        jnp.array([0.07, 0.05]))
+    qpos = rollout_c(scene.model, data0, np.asarray(plan(grasps)))
+    targets = np.asarray(jax.vmap(lambda g: grasp_targets(planner, g))(grasps))  # (2, 3, 7)
+    data = mujoco.MjData(scene.model)
+
+    def site(q):
+        data.qpos[:] = q
+        mujoco.mj_kinematics(scene.model, data)
+        return data.site_xpos[scene.gripper_site].copy()
+
+    for knot, target in ((2, 0), (4, 1)):  # pre-grasp and grasp, each settled
+        step = int(round(planner.knots[knot] / planner.timestep)) - 1
+        for b in range(2):
+            planned = qpos[b, step].copy()
+            planned[scene.arm_qpos] = targets[b, target]
+            assert np.linalg.norm(site(qpos[b, step]) - site(planned)) < 1e-3
 
 
 def test_centred_grasp_lifts_box_and_beside_fails(box_scene):

@@ -22,14 +22,14 @@ from lgps_jax.sim.grasps import WorldGrasp, depth_at, image_to_world, world_to_i
 from lgps_jax.sim.ik import IKConfig, arm_chain, forward, grasp_rotation, solve_ik
 from lgps_jax.sim.objects import ObjectSpec, Part, make_object, object_library
 from lgps_jax.sim.outcome import Outcome, OutcomeConfig, evaluate
-from lgps_jax.sim.plan import PlanConfig, Planner, batch_planner, make_planner, plan_grasp
+from lgps_jax.sim.plan import KNOT_NAMES, PlanConfig, Planner, batch_planner, make_planner, plan_grasp
 from lgps_jax.sim.rollout import make_rollout_mjx, rollout_c, rollout_mjx
 from lgps_jax.sim.rules import RULES, LabelConfig, Rule, label_object, rule_for
 from lgps_jax.sim.scene import SceneConfig, SimScene, build_scene, reset_data
 
 __all__ = [
-    "Camera", "DatasetConfig", "DropConfig", "Frame", "IKConfig", "LabelConfig", "ObjectSpec", "Outcome",
-    "OutcomeConfig", "Part", "PlanConfig", "Planner", "RULES", "Rule", "SceneConfig", "SimScene", "SimView",
+    "Camera", "DatasetConfig", "DropConfig", "Frame", "IKConfig", "KNOT_NAMES", "LabelConfig", "ObjectSpec",
+    "Outcome", "OutcomeConfig", "Part", "PlanConfig", "Planner", "RULES", "Rule", "SceneConfig", "SimScene", "SimView",
     "WorldGrasp", "arm_chain", "batch_planner", "build_scene", "deproject", "depth_at", "drop_object",
     "drop_pose", "evaluate", "execute_c", "execute_mjx", "forward", "grasp_rotation", "image_to_world",
     "label_object", "make_object", "make_planner", "make_rollout_mjx", "make_view", "object_library",

@@ -1,8 +1,11 @@
 """A top-down grasp as an open-loop control sequence ``(T, nu)`` for the Panda's position actuators.
 
-Phases: move from home to 10 cm above the grasp, descend, close, lift 15 cm, hold. Arm targets are
-IK solutions at the phase ends, interpolated linearly in joint space; the gripper actuator is held
-at half the opening, then commanded shut (it is force-limited, so it squeezes what it holds).
+Phases: move from home to 10 cm above the grasp, settle, descend, settle, close, lift 15 cm, hold.
+Arm targets are IK solutions at the phase ends, interpolated linearly in joint space; the gripper
+actuator is held at half the opening, then commanded shut (it is force-limited, so it squeezes what
+it holds). The position servos trail a moving target (17 mm at the end of the approach, 3-8 mm at
+the end of the descent, measured with gravity compensation); the settles let them catch up, so
+the descent starts above the grasp and the jaws close where the plan put them.
 """
 
 from __future__ import annotations
@@ -18,6 +21,11 @@ from lgps_jax.sim.ik import Chain, IKConfig, arm_chain, grasp_rotation, solve_ik
 from lgps_jax.sim.scene import FINGER_OPEN, HOME_ARM, SimScene
 
 
+# What the plan has done at each of Planner.knots.
+KNOT_NAMES = ("start", "above the grasp", "settled above", "at the grasp", "settled at the grasp", "gripper closed",
+              "lifted", "held")
+
+
 @dataclasses.dataclass(frozen=True)
 class PlanConfig:
     """Grasp plan.
@@ -28,6 +36,7 @@ class PlanConfig:
       grasp_depth: how far below the seen surface the gripper site (the fingertip centre) goes (m).
       min_height: lowest gripper site height above the table (m); the pads reach 12 mm below it.
       approach_time, descend_time, close_time, lift_time, hold_time: phase durations (s).
+      settle_time: hold (s) at the pre-grasp and again at the grasp before the jaws close.
       ik: the IK solver.
     """
 
@@ -36,6 +45,7 @@ class PlanConfig:
     grasp_depth: float = 0.015
     min_height: float = 0.014
     approach_time: float = 1.0
+    settle_time: float = 0.3
     descend_time: float = 0.8
     close_time: float = 0.5
     lift_time: float = 1.0
@@ -61,9 +71,10 @@ class Planner:
 
     @property
     def knots(self) -> np.ndarray:
-        """Phase end times ``(6,)`` (s): start, pre-grasp, grasp, closed, lifted, end."""
+        """Phase end times ``(8,)`` (s), one per :data:`KNOT_NAMES`."""
         c = self.config
-        return np.cumsum([0.0, c.approach_time, c.descend_time, c.close_time, c.lift_time, c.hold_time])
+        return np.cumsum([0.0, c.approach_time, c.settle_time, c.descend_time, c.settle_time, c.close_time,
+                          c.lift_time, c.hold_time])
 
     @property
     def n_steps(self) -> int:
@@ -72,7 +83,7 @@ class Planner:
     @property
     def lift_step(self) -> int:
         """First step of the lift: the grip is closed by then."""
-        return int(round(self.knots[3] / self.timestep))
+        return int(round(self.knots[5] / self.timestep))
 
 
 def make_planner(scene: SimScene, config: PlanConfig = PlanConfig()) -> Planner:
@@ -97,10 +108,10 @@ def plan_grasp(planner: Planner, grasp: WorldGrasp):
     """Controls ``(T, nu)`` (7 arm targets + gripper) executing one grasp; vmap over grasps."""
     q_pre, q_grasp, q_lift = grasp_targets(planner, grasp)
     home = jnp.asarray(planner.home, dtype=q_pre.dtype)
-    arm_knots = jnp.stack([home, q_pre, q_grasp, q_grasp, q_lift, q_lift])  # (6, 7) at planner.knots
+    arm_knots = jnp.stack([home, q_pre, q_pre, q_grasp, q_grasp, q_grasp, q_lift, q_lift])  # (8, 7) at planner.knots
     opening = jnp.clip(grasp.opening / 2, 0.0, FINGER_OPEN).astype(q_pre.dtype)
     closed = jnp.zeros_like(opening)
-    finger = jnp.stack([opening, opening, closed, closed, closed])  # one value per phase
+    finger = jnp.stack([opening] * 4 + [closed] * 3)  # one value per phase
     times = jnp.asarray(planner.knots, dtype=q_pre.dtype)
     # Control k acts during step k, which ends at (k + 1) dt.
     t = (jnp.arange(planner.n_steps, dtype=q_pre.dtype) + 1) * planner.timestep

@@ -54,6 +54,10 @@ class SceneConfig:
         object held between two pads pivots freely about the closing axis, so every held tool swings.
       grip_gain: position gain (N/m) of the gripper actuator. Menagerie's 350 squeezes a 2 cm handle
         with only ~3.5 N; the real Franka Hand holds with 70 N.
+      gravity_compensation: whether the robot's bodies are gravity-compensated (MuJoCo's
+        ``gravcomp``), as the Panda's own controller compensates its arm and hand. Without it
+        Menagerie's position servos hold the gripper 14-24 mm off its target in the plane and
+        ~20 mm low, more than a mug's clearance between the jaws.
     """
 
     camera: Camera = Camera()
@@ -64,6 +68,7 @@ class SceneConfig:
     friction: float = 1.0
     torsional_friction: float = 0.02
     grip_gain: float = 3000.0
+    gravity_compensation: bool = True
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -145,6 +150,11 @@ def build_scene(
     """Compiles the work cell with ``obj`` (placed at the camera's foot point; poses come from qpos)."""
     spec = panda_spec(menagerie_root)
     spec.modelname = f"lgps_{obj.name}"
+    if config.gravity_compensation:
+        # Only the robot's bodies exist yet; the object added below stays under gravity. On the spec,
+        # since the compiler counts them (model.ngravcomp) and with none the force is never applied.
+        for robot_body in spec.worldbody.find_all(mujoco.mjtObj.mjOBJ_BODY):
+            robot_body.gravcomp = 1.0
     spec.option.timestep = config.timestep
     spec.option.iterations = config.solver_iterations
     spec.option.ls_iterations = config.ls_iterations
