@@ -6,8 +6,8 @@ padded codes of D = 32 (the largest label set, 575 labels x 10 codes, which ever
 to). For each piece of one ELBO step (the cross-covariance K_zx, the Cholesky factor of K_zz, the
 wide triangular solve L^-1 K_zx that gpjax's predictive makes, an (M, M) x (M, N) product of the
 same size, and the whole ELBO gradient) and for the whole 100-step fit, it times B pieces one at a
-time against one vmapped call of B, and reports the batching gain ``B t(1) / t(B)``: B if batching were free, 1 if one piece
-already keeps the machine busy. The pieces are timed inside one compiled scan of ``--inner``
+time against one vmapped call of B, and reports the batching gain ``B t(1) / t(B)``: B if batching
+were free, 1 if one piece already keeps the machine busy. The pieces are timed inside one compiled scan of ``--inner``
 repetitions, so Python dispatch is not counted; the fits are timed as ``run_loop`` and
 ``run_sweep`` call them (one call per fit, against one call of B).
 

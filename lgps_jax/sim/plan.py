@@ -24,6 +24,8 @@ from lgps_jax.sim.scene import FINGER_OPEN, HOME_ARM, SimScene
 # What the plan has done at each of Planner.knots.
 KNOT_NAMES = ("start", "above the grasp", "settled above", "at the grasp", "settled at the grasp", "gripper closed",
               "lifted", "held")
+# The jaws are open until this knot and shut from it on.
+_CLOSING = KNOT_NAMES.index("settled at the grasp")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -83,7 +85,7 @@ class Planner:
     @property
     def lift_step(self) -> int:
         """First step of the lift: the grip is closed by then."""
-        return int(round(self.knots[5] / self.timestep))
+        return int(round(self.knots[KNOT_NAMES.index("gripper closed")] / self.timestep))
 
 
 def make_planner(scene: SimScene, config: PlanConfig = PlanConfig()) -> Planner:
@@ -108,10 +110,11 @@ def plan_grasp(planner: Planner, grasp: WorldGrasp):
     """Controls ``(T, nu)`` (7 arm targets + gripper) executing one grasp; vmap over grasps."""
     q_pre, q_grasp, q_lift = grasp_targets(planner, grasp)
     home = jnp.asarray(planner.home, dtype=q_pre.dtype)
-    arm_knots = jnp.stack([home, q_pre, q_pre, q_grasp, q_grasp, q_grasp, q_lift, q_lift])  # (8, 7) at planner.knots
+    # (8, 7): one row per KNOT_NAMES, at planner.knots
+    arm_knots = jnp.stack([home, q_pre, q_pre, q_grasp, q_grasp, q_grasp, q_lift, q_lift])
     opening = jnp.clip(grasp.opening / 2, 0.0, FINGER_OPEN).astype(q_pre.dtype)
     closed = jnp.zeros_like(opening)
-    finger = jnp.stack([opening] * 4 + [closed] * 3)  # one value per phase
+    finger = jnp.stack([opening] * _CLOSING + [closed] * (len(KNOT_NAMES) - 1 - _CLOSING))  # one value per phase
     times = jnp.asarray(planner.knots, dtype=q_pre.dtype)
     # Control k acts during step k, which ends at (k + 1) dt.
     t = (jnp.arange(planner.n_steps, dtype=q_pre.dtype) + 1) * planner.timestep
