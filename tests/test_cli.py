@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import json
 import shutil
@@ -167,6 +168,13 @@ def test_select_errors(fitted, scene_files, tmp_path, capsys):
     assert code == 1 and "does not exist" in err
     code, _, err = run(["select", rgb, depth, "--model", model, "--backgrounds", tmp_path / "nobg"], capsys)
     assert code == 1 and "--backgrounds" in err
+    # A VAE of another latent size than the model's codes is refused before anything is encoded.
+    wider = dataclasses.replace(TINY, latent_dim=TINY.latent_dim + 2)
+    other = tmp_path / "wider.msgpack"
+    save_model(other, init_vae(wider)[1], wider, PatchConfig(size=16, scale=8.0))
+    code, _, err = run(["select", rgb, depth, "--model", model, "--vae", other], capsys)
+    assert code == 1 and f"fitted on {TINY.latent_dim}-dimensional codes" in err and "encodes 6" in err
+    assert "Traceback" not in err
 
 
 def test_candidates_draws_the_generator_output(cornell_root, tmp_path, capsys):

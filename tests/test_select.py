@@ -88,6 +88,8 @@ def test_grasp_height_on_a_step():
 def test_fit_model_rejects_mismatched_labels(scenes, encoder):
     with pytest.raises(ValueError, match="pcd0100 has 3 grasps but 2 labels"):
         fit_model(encoder, [scenes[0]], [scenes[0].positives[:3]], [np.ones(2, bool)])
+    with pytest.raises(ValueError, match="1 scenes, 0 grasp arrays and 0 label arrays"):
+        fit_model(encoder, [scenes[0]], [], [])
 
 
 def test_fit_model_pads_labels_to_a_power_of_two_and_fits_as_unpadded(scenes, encoder):
