@@ -173,7 +173,8 @@ def test_select_errors(fitted, scene_files, tmp_path, capsys):
     other = tmp_path / "wider.msgpack"
     save_model(other, init_vae(wider)[1], wider, PatchConfig(size=16, scale=8.0))
     code, _, err = run(["select", rgb, depth, "--model", model, "--vae", other], capsys)
-    assert code == 1 and f"fitted on {TINY.latent_dim}-dimensional codes" in err and f"encodes {wider.latent_dim}" in err
+    assert code == 1 and f"fitted on {TINY.latent_dim}-dimensional codes" in err
+    assert f"encodes {wider.latent_dim}" in err
     assert "Traceback" not in err
 
 
