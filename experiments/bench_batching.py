@@ -7,9 +7,9 @@ to). For each piece of one ELBO step (the cross-covariance K_zx, the Cholesky fa
 wide triangular solve L^-1 K_zx that gpjax's predictive makes, an (M, M) x (M, N) product of the
 same size, and the whole ELBO gradient) and for the whole 100-step fit, it times B pieces one at a
 time against one vmapped call of B, and reports the batching gain ``B t(1) / t(B)``: B if batching
-were free, 1 if one piece already keeps the machine busy. The pieces are timed inside one compiled scan of ``--inner``
-repetitions, so Python dispatch is not counted; the fits are timed as ``run_loop`` and
-``run_sweep`` call them (one call per fit, against one call of B).
+were free, 1 if one piece already keeps the machine busy. The pieces are timed inside one compiled
+scan of ``--inner`` repetitions, so Python dispatch is not counted; the fits are timed as
+``run_loop`` and ``run_sweep`` call them (one call per fit, against one call of B).
 
 Synthetic codes (N(0, 1)) and labels; the fits' masks hold the table sweep's budgets (0, 10, 20,
 40, 80, 160, 320 and 575 labels, x 10 codes) for 5 replicates, B = 40. Writes

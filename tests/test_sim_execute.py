@@ -13,7 +13,7 @@ from lgps_jax.sim.drop import settle
 from lgps_jax.sim.execute import execute_c
 from lgps_jax.sim.grasps import WorldGrasp, depth_at, image_to_world, world_to_image
 from lgps_jax.sim.objects import ObjectSpec, Part
-from lgps_jax.sim.plan import KNOT_NAMES, batch_planner, grasp_targets, make_planner
+from lgps_jax.sim.plan import batch_planner, grasp_targets, make_planner
 from lgps_jax.sim.render import render
 from lgps_jax.sim.rollout import make_rollout_mjx, rollout_c, rollout_mjx
 from lgps_jax.sim.scene import build_scene, reset_data
@@ -60,7 +60,7 @@ def test_gripper_settles_on_its_targets(box_scene):
         return data.site_xpos[scene.gripper_site].copy()
 
     for knot, target in (("settled above", 0), ("settled at the grasp", 1)):  # targets: pre-grasp, grasp
-        step = int(round(planner.knots[KNOT_NAMES.index(knot)] / planner.timestep)) - 1
+        step = planner.knot_step(knot) - 1
         for b in range(2):
             planned = qpos[b, step].copy()
             planned[scene.arm_qpos] = targets[b, target]

@@ -78,14 +78,18 @@ class Planner:
         return np.cumsum([0.0, c.approach_time, c.settle_time, c.descend_time, c.settle_time, c.close_time,
                           c.lift_time, c.hold_time])
 
+    def knot_step(self, name: str) -> int:
+        """The step at which the plan reaches the knot ``name`` (one of :data:`KNOT_NAMES`)."""
+        return int(round(self.knots[KNOT_NAMES.index(name)] / self.timestep))
+
     @property
     def n_steps(self) -> int:
-        return int(round(self.knots[-1] / self.timestep))
+        return self.knot_step("held")
 
     @property
     def lift_step(self) -> int:
         """First step of the lift: the grip is closed by then."""
-        return int(round(self.knots[KNOT_NAMES.index("gripper closed")] / self.timestep))
+        return self.knot_step("gripper closed")
 
 
 def make_planner(scene: SimScene, config: PlanConfig = PlanConfig()) -> Planner:
