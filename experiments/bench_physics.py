@@ -1,6 +1,6 @@
 """Grasps checked per second: MJX (jit + scan + vmap, the GPU path) vs C MuJoCo's rollout (CPU threads).
 
-    python experiments/bench_physics.py [--backend both|mjx|c] [--batch 256] [--steps 0] [--object hammer_0]
+    python -m experiments.bench_physics [--backend both|mjx|c] [--batch 256] [--steps 0] [--object hammer_0]
 
 One hammer scene, ``--batch`` top-down grasps spread over all its parts (the expert's positives and
 negatives, jittered), planned once, executed on each back end from the same settled state with the
@@ -15,7 +15,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import time
 from pathlib import Path
 
@@ -27,7 +26,6 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
-import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 from lgps_jax.sim.drop import drop_object  # noqa: E402
@@ -38,6 +36,8 @@ from lgps_jax.sim.plan import batch_planner, make_planner  # noqa: E402
 from lgps_jax.sim.rollout import make_rollout_mjx, rollout_c, rollout_mjx  # noqa: E402
 from lgps_jax.sim.rules import extent, part_grasps  # noqa: E402
 from lgps_jax.sim.scene import build_scene  # noqa: E402
+
+from experiments._common import machine_info  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results"
 
@@ -59,11 +59,6 @@ def bench_grasps(scene, data, batch: int, seed: int = 0):
     pick = np.arange(batch) % len(grasps)
     jitter = np.random.default_rng(seed).normal(size=(batch, 5)) * [2.0, 2.0, 0.1, 0.0, 0.0]
     return grasps[pick] + jitter * (np.arange(batch) >= len(grasps))[:, None], depths[pick]
-
-
-def machine() -> dict:
-    return {"platform": platform.platform(), "python": platform.python_version(), "cpus": os.cpu_count(),
-            "jax": jax.__version__, "jax_devices": [str(d) for d in jax.devices()], "mujoco": mujoco.__version__}
 
 
 def main() -> None:
@@ -94,7 +89,7 @@ def main() -> None:
     full_plan = n_steps >= planner.n_steps
     result = {"object": args.object, "batch": args.batch, "steps_per_grasp": n_steps, "full_plan": full_plan,
               "timestep_s": planner.timestep, "plan_compile_s": plan_compile_s, "plan_s": plan_s,
-              "machine": machine()}
+              "machine": machine_info()}
 
     outcomes = {}
     if args.backend in ("both", "c"):
@@ -136,7 +131,7 @@ def main() -> None:
     fig, ax = plt.subplots(figsize=(4, 3))
     ax.bar(names, [result[n]["grasps_per_s"] for n in names], color=["tab:blue", "tab:orange"][: len(names)])
     ax.set_ylabel("grasps checked per second")
-    ax.set_title(f"{args.batch} grasps x {n_steps} steps\n{result['machine']['jax_devices'][0]}", fontsize=8)
+    ax.set_title(f"{args.batch} grasps x {n_steps} steps\n{result['machine']['devices'][0]}", fontsize=8)
     fig.tight_layout()
     fig.savefig(stem.with_suffix(".png"), dpi=120)
 

@@ -1,6 +1,6 @@
 """Generates the simulated preference dataset (28 objects x 3-4 views = 91 scenes) in the Cornell layout.
 
-    python experiments/make_sim_dataset.py OUT_DIR [--n-scenes 91] [--seed 0] [--menagerie-root PATH]
+    python -m experiments.make_sim_dataset OUT_DIR [--n-scenes 91] [--seed 0] [--menagerie-root PATH]
 
 Deterministic in --seed. Prints and saves experiments/results/make_sim_dataset.{json,png}
 (counts, timing, machine, a contact sheet with the labels: green positives, red negatives).
@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import time
 from pathlib import Path
 
@@ -18,13 +17,13 @@ import lgps_jax  # noqa: F401  (before jax)
 import lgps_jax.sim  # noqa: F401  (before mujoco: sets MUJOCO_GL)
 
 import cv2
-import jax
-import mujoco
 import numpy as np
 import tqdm
 
 from lgps_jax.data import load_cornell
 from lgps_jax.sim.dataset import DatasetConfig, write_dataset
+
+from experiments._common import machine_info
 
 RESULTS = Path(__file__).resolve().parent / "results"
 
@@ -63,8 +62,7 @@ def main() -> None:
         "seconds": round(seconds, 1),
         "seconds_per_scene": round(seconds / len(ids), 3),
         "seed": args.seed,
-        "machine": {"platform": platform.platform(), "python": platform.python_version(),
-                    "jax_devices": [str(d) for d in jax.devices()], "mujoco": mujoco.__version__},
+        "machine": machine_info(),
     }
     print(json.dumps(summary, indent=1))
     RESULTS.mkdir(parents=True, exist_ok=True)

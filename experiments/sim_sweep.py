@@ -1,6 +1,6 @@
 """The paper's "our dataset" label-budget sweep, on the simulated preference dataset.
 
-    python experiments/make_sim_dataset.py /tmp/simds            # 91 scenes, 49 s
+    python -m experiments.make_sim_dataset /tmp/simds            # 91 scenes, 49 s
     python -m experiments.sim_sweep --root /tmp/simds [--vae PATH | --tiny] [--budgets 0 4 8 24 48 96 all] [--once]
     python -m experiments.sim_sweep --root /tmp/simds --add-baselines DIR   # GG-CNN / GR-ConvNet rows
 
