@@ -114,6 +114,7 @@ def test_the_headline_table_is_the_committed_results():
     table_run = load("robot_table.json")
     hammer = [load(name) for name in ("hammer.json", "hammer_seed100.json")]
     views = hammer[0]["views"]
+    physics = load("gpu/bench_physics_both.json")
     preferred = [p for run in hammer for p in run["lgps"]["preferred"]]
     expected = {
         "Cornell, LGPS, test scenes right @20 labels": f"{full['LGPS']['20']['mean']:.1f} %",
@@ -131,6 +132,9 @@ def test_the_headline_table_is_the_committed_results():
             f"{table_run['match_pct']:.0f} / {table_run['lifted_pct']:.1f} %",
         "simulated hammer: preferred part chosen":
             f"{views} / {views} in {preferred.count(views)} of {len(preferred)} trials",
+        "256 grasps executed in MJX":
+            f"{physics['mjx']['seconds']:.2f} s {physics['machine']['devices'][0].split()[1]},"
+            f" the {physics['steps_per_grasp']}-step plan",
     }
     for row, cell in expected.items():
         assert shown[row] == cell or shown[row].startswith(cell + ","), f"README at a glance, {row}: {shown[row]!r}"
