@@ -12,9 +12,9 @@ jnp rectangle rendering vs ``cv2.fillPoly``; the sub-pixel transposed convolutio
 ``nnx.ConvTranspose`` vs nearest up-sampling + conv (forward + backward); vmapped runs vs a loop of runs;
 float32 vs bf16 convolutions (``BaselineConfig.compute_dtype``) in that loop.
 
-    python experiments/baselines_sanity.py --root /path/to/cornell --steps 20000          # GPU
-    python experiments/baselines_sanity.py --pack .carry/cornell01.npz --steps 20000      # GPU, packed scenes
-    python experiments/baselines_sanity.py --root ../shared/data/cornell --tiny --bench   # CPU smoke
+    python -m experiments.baselines_sanity --root /path/to/cornell --steps 20000          # GPU
+    python -m experiments.baselines_sanity --pack .carry/cornell01.npz --steps 20000      # GPU, packed scenes
+    python -m experiments.baselines_sanity --root ../shared/data/cornell --tiny --bench   # CPU smoke
 Writes experiments/results/baselines_sanity.json and .png.
 """
 
@@ -23,8 +23,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import platform
-import sys
 import time
 import warnings
 from pathlib import Path
@@ -44,22 +42,10 @@ from lgps_jax.data.pack import load_pack
 from lgps_jax.data.errors import DataWarning
 from lgps_jax.metrics import rectangle_match
 
+from experiments._common import machine_info
+
 PUBLISHED = {"grconvnet": 0.977, "ggcnn": 0.73}
 RESULTS = Path(__file__).resolve().parent / "results"
-
-
-def machine() -> dict:
-    import flax
-    import optax
-
-    return {
-        "platform": platform.platform(),
-        "python": sys.version.split()[0],
-        "jax": jax.__version__,
-        "flax": flax.__version__,
-        "optax": optax.__version__,
-        "devices": [str(d) for d in jax.devices()],
-    }
 
 
 def configs(args) -> list[BaselineConfig]:
@@ -263,7 +249,7 @@ def main(argv=None) -> None:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", DataWarning)  # the two known NaN rectangles
             scenes = load_cornell(args.root)
-    results = {"machine": machine(), "args": {k: str(v) for k, v in vars(args).items()}}
+    results = {"machine": machine_info(), "args": {k: str(v) for k, v in vars(args).items()}}
     print(results["machine"])
     if not args.no_train:
         results["accuracy"] = accuracy(args, scenes)

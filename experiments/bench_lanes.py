@@ -1,7 +1,7 @@
 """Training throughput of N side-by-side processes ("lanes") on one device, against one process.
 
-    python experiments/bench_lanes.py --arch ggcnn,grconvnet --lanes 1,2,4 --steps 1000     # GPU
-    python experiments/bench_lanes.py --tiny --lanes 1,2 --steps 20                          # CPU smoke run
+    python -m experiments.bench_lanes --arch ggcnn,grconvnet --lanes 1,2,4 --steps 1000     # GPU
+    python -m experiments.bench_lanes --tiny --lanes 1,2 --steps 20                          # CPU smoke run
 
 Why: a GG-CNN / GR-ConvNet training step is one jitted call of a few milliseconds, dispatched from
 Python; whether several processes can share a GPU (``experiments/baselines_gpu_lanes.sh``) depends on
@@ -66,9 +66,9 @@ def worker(arch: str, steps: int, tiny: bool, barrier: Path, lanes: int) -> dict
 def measure(arch: str, lanes: int, steps: int, tiny: bool) -> list[dict]:
     """Starts ``lanes`` worker processes at once; their results, one per lane."""
     with tempfile.TemporaryDirectory() as barrier:
-        cmd = [sys.executable, __file__, "--worker", arch, "--steps", str(steps), "--barrier", barrier,
-               "--lanes", str(lanes)] + (["--tiny"] if tiny else [])
-        procs = [subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True) for _ in range(lanes)]
+        cmd = [sys.executable, "-m", "experiments.bench_lanes", "--worker", arch, "--steps", str(steps),
+               "--barrier", barrier, "--lanes", str(lanes)] + (["--tiny"] if tiny else [])
+        procs = [subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True, cwd=REPO) for _ in range(lanes)]
         outs = [p.communicate()[0] for p in procs]
     failed = [p.returncode for p in procs if p.returncode]
     if failed:
@@ -86,7 +86,6 @@ def main(argv=None):
     ap.add_argument("--worker", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--barrier", type=Path, default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
-    sys.path.insert(0, str(REPO))  # run as a script: the repository's packages
     if args.worker:
         print(json.dumps(worker(args.worker, args.steps, args.tiny, args.barrier, int(args.lanes))), flush=True)
         return None

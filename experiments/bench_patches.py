@@ -17,14 +17,13 @@ integer pixels). Timings are the median of
 ``--repeats`` interleaved runs after a warm-up, with ``block_until_ready``; the jax inputs are already on
 the device. Writes ``experiments/results/bench_patches_<cpu|gpu>.json`` and ``.png`` and prints them.
 
-    python experiments/bench_patches.py [--root PATH_TO_CORNELL] [--n 500] [--repeats 7] [--candidates generate]
+    python -m experiments.bench_patches [--root PATH_TO_CORNELL] [--n 500] [--repeats 7] [--candidates generate]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import platform
 import time
 from pathlib import Path
 
@@ -38,6 +37,8 @@ import numpy as np
 import tifffile
 
 from lgps_jax.patches import PatchConfig, extract_patches, make_image7
+
+from experiments._common import machine_info
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -134,20 +135,6 @@ def cv2_loop_dsize(image: np.ndarray, poses: np.ndarray, config: PatchConfig) ->
     return out
 
 
-def machine() -> dict:
-    return {
-        "platform": platform.platform(),
-        "python": platform.python_version(),
-        "processor": platform.processor(),
-        "cpu_count": __import__("os").cpu_count(),
-        "jax": jax.__version__,
-        "jax_backend": jax.default_backend(),
-        "jax_devices": [str(d) for d in jax.devices()],
-        "opencv": cv2.__version__,
-        "opencv_threads": cv2.getNumThreads(),
-    }
-
-
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--root", type=Path, default=REPO.parent / "shared" / "data" / "cornell")
@@ -208,7 +195,7 @@ def main():
     median = {name: float(np.median(v)) for name, v in times.items()}
     reference = outputs["cv2_loop_full"]
     result = {
-        "machine": machine(),
+        "machine": {**machine_info(), "opencv_threads": cv2.getNumThreads()},
         "scene": args.scene,
         "n_candidates": args.n,
         "candidates": args.candidates,

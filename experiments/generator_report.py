@@ -11,7 +11,7 @@ The generator without the MOG2 background cue and the uniform-in-mask sampler ar
 same way, as baselines.
 Writes experiments/results/generator_report.json and generator_candidates.png.
 
-    python experiments/generator_report.py [--root ../shared/data/cornell] [--out experiments/results]
+    python -m experiments.generator_report [--root ../shared/data/cornell] [--out experiments/results]
 """
 
 from __future__ import annotations
@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import platform
 import time
 import warnings
 from pathlib import Path
@@ -43,6 +42,8 @@ from lgps_jax.candidates import (
 from lgps_jax.data import load_cornell
 from lgps_jax.geometry import DEFAULT_HEIGHT, grasp_to_rect, with_size
 from lgps_jax.metrics import rectangle_match
+
+from experiments._common import machine_info
 
 REPO = Path(__file__).resolve().parents[1]
 # Candidates are padded to a multiple of this and labels to MAX_LABELS, so the metric compiles once.
@@ -143,22 +144,6 @@ def plot(scenes, generator, config: CandidateConfig, path: Path, count: int = 6)
     plt.close(fig)
 
 
-def machine() -> dict:
-    import cv2
-    import skimage
-
-    return {
-        "platform": platform.platform(),
-        "processor": platform.processor(),
-        "python": platform.python_version(),
-        "jax": jax.__version__,
-        "jax_devices": [str(d) for d in jax.devices()],
-        "numpy": np.__version__,
-        "opencv": cv2.__version__,
-        "scikit-image": skimage.__version__,
-    }
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--root", type=Path, default=REPO.parent / "shared" / "data" / "cornell")
@@ -175,7 +160,7 @@ def main() -> None:
     config = CandidateConfig(background_dir=None if background is None else str(background))
     openings = np.concatenate([scene.positives[:, 3] for scene in scenes])
     results = {
-        "machine": machine(),
+        "machine": machine_info(),
         "root": str(args.root),
         "config": dataclasses.asdict(config),
         # What CandidateConfig.default_opening stands for.
@@ -196,7 +181,7 @@ def main() -> None:
     json_path.write_text(json.dumps(results, indent=1))
     png_path = args.out / "generator_candidates.png"
     plot(scenes, EdgeSkeletonGenerator(config), config, png_path)
-    print(f"machine: {results['machine']['platform']}, {results['machine']['jax_devices']}")
+    print(f"machine: {results['machine']['platform']}, {results['machine']['devices']}")
     print(f"wrote {json_path} and {png_path}")
 
 
