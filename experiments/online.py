@@ -13,7 +13,9 @@ Modes, on the same object-wise splits (one test scene per object, seed + r) and 
 (a) offline: random labels from the pool scenes (``lgps_jax.sweep``, the paper's protocol);
 (b) corrections: the pool scenes come one by one in a random order; the expert corrects wrong
     selections (the chosen grasp as a negative + one of the scene's positive rectangles, or with
-    ``--expert-positive candidate`` one of its candidates that the metric accepts);
+    ``--expert-positive candidate`` one of its candidates that the metric accepts); the robot
+    executes the best candidate by ``--stream-selection`` (default: the highest probability) and
+    every test score chooses by ``--selection`` (default: the lower confidence bound), in all modes;
 (c) corrections + active: also one BALD query per scene (``lgps_jax.online``).
 Every candidate and label is encoded once; the rest is GP work on codes (one vmapped call per mode).
 
@@ -119,6 +121,8 @@ def main(argv=None) -> dict:
                     help="kernel hyperparameters of the online sessions' GP (the offline sweep's: gp.GPConfig's default)")
     ap.add_argument("--expert-positive", choices=("candidate", "label"), default=online.OnlineConfig.expert_positive,
                     help="a correction's positive: a right candidate of the scene, or one of its positive rectangles")
+    ap.add_argument("--stream-selection", choices=gp.SELECTION_RULES, default=online.OnlineConfig.stream_selection,
+                    help="rule for the grasp executed on a stream scene (test scores use --selection)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default=str(REPO / "experiments" / "results"))
     ap.add_argument("--tag", default=None, help="output name (default: online on Cornell, online_sim on sim)")
@@ -178,7 +182,8 @@ def main(argv=None) -> dict:
     for name, active in (("corrections", False), ("corrections + active (BALD)", True)):
         session_gp = dataclasses.replace(gp_config, num_inducing=3 * length, hyperparameters=args.online_hyperparameters)
         config = online.OnlineConfig(gp=session_gp,
-                                     refit_steps=args.refit_steps, active=active, expert_positive=args.expert_positive)
+                                     refit_steps=args.refit_steps, active=active, expert_positive=args.expert_positive,
+                                     stream_selection=args.stream_selection)
         t = time.perf_counter()
         trace = online.run_sessions(problem_online, streams, problem.test_scenes, config, args.seed)
         timings[f"{name}_seconds"] = time.perf_counter() - t
@@ -203,7 +208,8 @@ def main(argv=None) -> dict:
     meta = {"machine": machine_info(), "dataset": kind, "root": str(args.root), "n_scenes": len(scenes),
             "timings": timings, "encoder": encoder_name, "replicates": args.replicates, "budget_step": budget_step,
             "budgets": budgets, "gp_config": dataclasses.asdict(gp_config), "refit_steps": args.refit_steps,
-            "expert_positive": args.expert_positive, "online_hyperparameters": args.online_hyperparameters,
+            "expert_positive": args.expert_positive, "stream_selection": args.stream_selection,
+            "online_hyperparameters": args.online_hyperparameters,
             "seed": args.seed,
             "stream_length": length, "target_80": target}
     out = Path(args.out)

@@ -1,6 +1,7 @@
 """Online "correct me only when I am wrong" learning: warm-started GP updates over a stream of scenes.
 
-A session walks a stream of scenes. On each the model picks its best candidate; the simulated expert
+A session walks a stream of scenes. On each the model picks its best candidate by
+``OnlineConfig.stream_selection`` (test scores choose by the GP's own ``selection``); the simulated expert
 accepts it when it matches one of the scene's positive labels (the rectangle metric). When it does
 not, the chosen grasp becomes a negative label and the expert gives a right grasp as a positive
 label: one of the scene's positive rectangles, drawn at random (Cornell's positives are unranked),
@@ -62,6 +63,9 @@ class OnlineConfig:
       expert_positive: what a correction adds as the positive: ``"label"``, one of the scene's
         positive rectangles, or ``"candidate"``, one of its candidates that the metric accepts (a
         scene without one falls back to a rectangle).
+      stream_selection: the rule (``gp.SELECTION_RULES``) by which the robot picks the grasp it
+        executes on a stream scene, and so which of its mistakes are corrected. Test scores choose by
+        ``gp.selection``, the rule a fitted model is deployed with.
     """
 
     # Kernel hyperparameters fixed at the heuristic start: the labels of a session are a biased
@@ -71,6 +75,11 @@ class OnlineConfig:
     refit_steps: int = 100
     active: bool = False
     expert_positive: Literal["label", "candidate"] = "label"
+    # Explore while learning: the highest probability (the paper's rule) executes candidates that
+    # the lower bound passes over as uncertain, so corrections land where the model is unsure.
+    # 5 replicates against "lcb": Cornell 75.2 vs 68.8 % after 8 labels; simulated set 82.1 vs
+    # 77.1 % after 6 (experiments/RESULTS.md, online section, for the end of the stream).
+    stream_selection: Literal["lcb", "probability"] = "probability"
 
 
 def _inducing(codes, labels_mask, num_inducing: int):
@@ -220,6 +229,13 @@ def _test_score(classifier, opening, p, tests, key, config: gp.GPConfig):
     return jnp.mean(jax.vmap(rectangle_match)(grasps, p["positives"][tests], p["positives_mask"][tests]))
 
 
+def stream_choice(prob, mean, variance, valid, key, config: OnlineConfig) -> jax.Array:
+    """Index of the candidate executed on a stream scene: the best of ``valid (M,)`` by
+    ``config.stream_selection`` over ``gp.predict``'s ``(M,)`` outputs, ties at random."""
+    rule = dataclasses.replace(config.gp, selection=config.stream_selection)
+    return choose(gp.selection_key(prob, mean, variance, rule), valid, key)
+
+
 def _session(p, stream, tests, key, active, config: OnlineConfig):
     """One session over ``stream (S,)`` scene indices (-1 = skip), scored on ``tests (T,)``."""
     cap = 3 * stream.shape[0]  # at most a correction (2) and a query (1) per scene
@@ -249,7 +265,7 @@ def _session(p, stream, tests, key, active, config: OnlineConfig):
         widths = gp.predict_opening(opening, codes)
         grasps = jnp.concatenate([p["cand_poses"][s], widths[:, None], jnp.full((codes.shape[0], 1), DEFAULT_HEIGHT)], 1)
         right = jax.vmap(rectangle_match, in_axes=(0, None, None))(grasps, p["positives"][s], p["positives_mask"][s])
-        index = choose(gp.selection_key(prob, mean, var, gcfg), valid, k_choose)
+        index = stream_choice(prob, mean, var, valid, k_choose, config)
         wrong = live & ~right[index]
         before = count
         buf, count = push(buf, count, wrong, codes[index], 0.0, widths[index])

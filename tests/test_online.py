@@ -153,6 +153,18 @@ def test_a_correction_adds_the_configured_kind_of_positive(expert_positive):
     assert np.all(np.min(np.abs(given[:, None] - source[None]).max(-1), axis=1) < 1e-6)
 
 
+@pytest.mark.parametrize("stream_selection", gp.SELECTION_RULES)
+def test_the_stream_executes_by_its_own_rule_not_the_test_rule(stream_selection):
+    # Candidate 0: likely positive but uncertain; 1: a little less likely, nearly certain; 2: invalid.
+    prob, mean, var = jnp.array([0.9, 0.6, 1.0]), jnp.array([3.0, 0.5, 9.0]), jnp.array([4.0, 0.01, 0.0])
+    valid = jnp.array([True, True, False])
+    assert gp.selection_key(prob, mean, var, gp.GPConfig(selection="lcb"))[:2].argmax() == 1
+    for test_rule in gp.SELECTION_RULES:
+        config = online.OnlineConfig(gp=gp.GPConfig(selection=test_rule), stream_selection=stream_selection)
+        index = online.stream_choice(prob, mean, var, valid, jax.random.key(0), config)
+        assert int(index) == {"probability": 0, "lcb": 1}[stream_selection]
+
+
 def test_run_sessions_rejects_bad_input():
     problem, _ = _toy_problem()
     config = online.OnlineConfig(gp=gp.GPConfig(num_inducing=16))
@@ -195,7 +207,8 @@ def test_online_experiment_on_a_simulated_dataset(sim_root, tmp_path, capsys):
     assert (meta["dataset"], meta["n_scenes"], meta["budget_step"], meta["stream_length"]) == ("sim", 6, 4, 3)
     # Every 2 labels up to 20 (where the 80% level is crossed), then the step of 4.
     assert meta["budgets"][:6] == [0, 2, 4, 6, 8, 10] and meta["budgets"][-1] == ALL
-    assert (meta["online_hyperparameters"], meta["expert_positive"]) == ("fixed", "label")
+    assert (meta["online_hyperparameters"], meta["expert_positive"], meta["stream_selection"]) == (
+        "fixed", "label", "probability")
     for mode in MODES:
         r = saved[mode]
         labels, mean, std = (np.asarray(r[k]) for k in ("labels", "score_mean", "score_std"))

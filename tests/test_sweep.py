@@ -176,5 +176,6 @@ def test_the_committed_results_ran_on_the_library_defaults(name):
         assert meta["timings"]["LGPS"].get("loop_matches_sweep", True)
     else:
         session = OnlineConfig()
-        assert (meta["refit_steps"], meta["expert_positive"], meta["online_hyperparameters"]) == (
-            session.refit_steps, session.expert_positive, session.gp.hyperparameters)
+        assert (meta["refit_steps"], meta["expert_positive"], meta["online_hyperparameters"],
+                meta["stream_selection"]) == (session.refit_steps, session.expert_positive,
+                                              session.gp.hyperparameters, session.stream_selection)
