@@ -185,7 +185,8 @@ def machine_info() -> dict:
     import jax
 
     versions = {}
-    for pkg in ("jax", "jaxlib", "flax", "optax", "gpjax", "numpy", "opencv-python-headless", "mujoco", "mujoco-mjx"):
+    for pkg in ("jax", "jaxlib", "flax", "optax", "gpjax", "numpy", "opencv-python-headless", "scikit-image", "mujoco",
+                "mujoco-mjx"):
         try:
             versions[pkg] = md.version(pkg)
         except md.PackageNotFoundError:
