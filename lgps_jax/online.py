@@ -81,6 +81,13 @@ class OnlineConfig:
     # 77.1 % after 6 (experiments/RESULTS.md, online section, for the end of the stream).
     stream_selection: Literal["lcb", "probability"] = "probability"
 
+    def __post_init__(self):
+        # Checked here, not where they are used: an unknown expert_positive would act as "label".
+        for name, value, allowed in (("expert_positive", self.expert_positive, ("label", "candidate")),
+                                     ("stream_selection", self.stream_selection, gp.SELECTION_RULES)):
+            if value not in allowed:
+                raise ValueError(f"OnlineConfig.{name} {value!r}; expected one of {allowed}")
+
 
 def _inducing(codes, labels_mask, num_inducing: int):
     """Inducing inputs ``(M, D)``: label ``i`` in slot ``i``, padding and empty slots parked far away."""

@@ -165,6 +165,12 @@ def test_the_stream_executes_by_its_own_rule_not_the_test_rule(stream_selection)
         assert int(index) == {"probability": 0, "lcb": 1}[stream_selection]
 
 
+@pytest.mark.parametrize("field", ["expert_positive", "stream_selection"])
+def test_online_config_rejects_unknown_choices(field):
+    with pytest.raises(ValueError, match=rf"OnlineConfig.{field} 'best'; expected one of \("):
+        online.OnlineConfig(**{field: "best"})
+
+
 def test_run_sessions_rejects_bad_input():
     problem, _ = _toy_problem()
     config = online.OnlineConfig(gp=gp.GPConfig(num_inducing=16))
