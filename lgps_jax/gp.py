@@ -45,6 +45,9 @@ from lgps_jax.kernels import MatmulDistances
 _FAR = 1e4
 
 
+SELECTION_RULES = ("lcb", "probability")
+
+
 @dataclasses.dataclass(frozen=True)
 class GPConfig:
     """The preference GP (hashable: static under jit).
@@ -93,6 +96,17 @@ class GPConfig:
     default_opening: float = 50.0
     selection: Literal["lcb", "probability"] = "lcb"
     lcb_sd: float = 2.0
+
+    def __post_init__(self):
+        # Checked here, not where they are used: there most are compared with one value, so an
+        # unknown one would silently act as another (a misspelt "fixed" would learn the kernel).
+        choices = {"kernel": ("rbf", "matern52"), "hyperparameters": ("shared", "ard", "fixed"),
+                   "kernel_engine": ("matmul", "pairwise"), "selection": SELECTION_RULES}
+        for name, allowed in choices.items():
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"GPConfig.{name}: got {getattr(self, name)!r}; expected one of {allowed}")
+        if self.num_inducing < 1:
+            raise ValueError(f"GPConfig.num_inducing: got {self.num_inducing}; expected >= 1")
 
 
 class PreferenceGP(eqx.Module):
@@ -293,9 +307,6 @@ def predict(model: PreferenceGP, codes: jax.Array) -> tuple[jax.Array, jax.Array
     return prob, mean, variance
 
 
-SELECTION_RULES = ("lcb", "probability")
-
-
 def selection_key(prob: jax.Array, mean: jax.Array, variance: jax.Array, config: GPConfig = GPConfig()) -> jax.Array:
     """The key ``(M,)`` by which the best candidate is chosen (``config.selection``), from
     :func:`predict`'s ``(M,)`` outputs, for callers that have them already.
@@ -304,9 +315,7 @@ def selection_key(prob: jax.Array, mean: jax.Array, variance: jax.Array, config:
     """
     if config.selection == "probability":
         return prob
-    if config.selection == "lcb":
-        return mean - config.lcb_sd * jnp.sqrt(variance)
-    raise ValueError(f"GPConfig.selection {config.selection!r}; expected one of {SELECTION_RULES}")
+    return mean - config.lcb_sd * jnp.sqrt(variance)  # "lcb": GPConfig admits no other rule
 
 
 def selection_scores(model: PreferenceGP, codes: jax.Array, config: GPConfig = GPConfig()) -> jax.Array:

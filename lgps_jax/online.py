@@ -86,7 +86,7 @@ class OnlineConfig:
         for name, value, allowed in (("expert_positive", self.expert_positive, ("label", "candidate")),
                                      ("stream_selection", self.stream_selection, gp.SELECTION_RULES)):
             if value not in allowed:
-                raise ValueError(f"OnlineConfig.{name} {value!r}; expected one of {allowed}")
+                raise ValueError(f"OnlineConfig.{name}: got {value!r}; expected one of {allowed}")
 
 
 def _inducing(codes, labels_mask, num_inducing: int):

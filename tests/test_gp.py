@@ -126,8 +126,13 @@ def test_selection_scores_follow_the_configured_rule():
     # Without labels every key is the same, so the choice stays uniformly random.
     prior = gp.fit(x, y, jnp.zeros(30, bool), jax.random.key(0), CONFIG)
     assert len(np.unique(np.asarray(gp.selection_scores(prior, xt, CONFIG)))) == 1
-    with pytest.raises(ValueError, match="'ucb'"):
-        gp.selection_scores(model, xt, dataclasses.replace(CONFIG, selection="ucb"))
+
+
+@pytest.mark.parametrize("field, value", [("selection", "ucb"), ("kernel", "rbf52"), ("hyperparameters", "fix"),
+                                          ("kernel_engine", "dense"), ("num_inducing", 0)])
+def test_config_rejects_unknown_choices_and_no_inducing_points(field, value):
+    with pytest.raises(ValueError, match=rf"GPConfig.{field}: got {value!r}; expected "):
+        dataclasses.replace(CONFIG, **{field: value})
 
 
 @pytest.mark.parametrize("label", [1.0, 0.0])

@@ -167,7 +167,7 @@ def test_the_stream_executes_by_its_own_rule_not_the_test_rule(stream_selection)
 
 @pytest.mark.parametrize("field", ["expert_positive", "stream_selection"])
 def test_online_config_rejects_unknown_choices(field):
-    with pytest.raises(ValueError, match=rf"OnlineConfig.{field} 'best'; expected one of \("):
+    with pytest.raises(ValueError, match=rf"OnlineConfig.{field}: got 'best'; expected one of \("):
         online.OnlineConfig(**{field: "best"})
 
 
