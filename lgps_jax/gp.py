@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import typing
 from functools import partial
 from typing import Literal
 
@@ -38,6 +39,7 @@ import optax
 from gpjax.kernels.computations import DenseKernelComputation
 from gpjax.parameters import val
 
+from lgps_jax.choices import check_choices
 from lgps_jax.kernels import MatmulDistances
 
 # Inducing slots without a label sit this far from the origin (latent codes are O(1)): the ARD
@@ -45,7 +47,8 @@ from lgps_jax.kernels import MatmulDistances
 _FAR = 1e4
 
 
-SELECTION_RULES = ("lcb", "probability")
+Selection = Literal["lcb", "probability"]
+SELECTION_RULES = typing.get_args(Selection)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -94,17 +97,13 @@ class GPConfig:
     jitter: float = 1e-4
     opening_noise: float = 0.1
     default_opening: float = 50.0
-    selection: Literal["lcb", "probability"] = "lcb"
+    selection: Selection = "lcb"
     lcb_sd: float = 2.0
 
     def __post_init__(self):
         # Checked here, not where they are used: there most are compared with one value, so an
         # unknown one would silently act as another (a misspelt "fixed" would learn the kernel).
-        choices = {"kernel": ("rbf", "matern52"), "hyperparameters": ("shared", "ard", "fixed"),
-                   "kernel_engine": ("matmul", "pairwise"), "selection": SELECTION_RULES}
-        for name, allowed in choices.items():
-            if getattr(self, name) not in allowed:
-                raise ValueError(f"GPConfig.{name}: got {getattr(self, name)!r}; expected one of {allowed}")
+        check_choices(self)
         if self.num_inducing < 1:
             raise ValueError(f"GPConfig.num_inducing: got {self.num_inducing}; expected >= 1")
 

@@ -43,6 +43,7 @@ import numpy as np
 import optax
 
 from lgps_jax import gp
+from lgps_jax.choices import check_choices
 from lgps_jax.geometry import DEFAULT_HEIGHT
 from lgps_jax.metrics import rectangle_match
 from lgps_jax.select import choose
@@ -79,14 +80,10 @@ class OnlineConfig:
     # the lower bound passes over as uncertain, so corrections land where the model is unsure.
     # 5 replicates against "lcb": Cornell 75.2 vs 68.8 % after 8 labels; simulated set 82.1 vs
     # 77.1 % after 6 (experiments/RESULTS.md, online section, for the end of the stream).
-    stream_selection: Literal["lcb", "probability"] = "probability"
+    stream_selection: gp.Selection = "probability"
 
     def __post_init__(self):
-        # Checked here, not where they are used: an unknown expert_positive would act as "label".
-        for name, value, allowed in (("expert_positive", self.expert_positive, ("label", "candidate")),
-                                     ("stream_selection", self.stream_selection, gp.SELECTION_RULES)):
-            if value not in allowed:
-                raise ValueError(f"OnlineConfig.{name}: got {value!r}; expected one of {allowed}")
+        check_choices(self)  # here, not where used: an unknown expert_positive would act as "label"
 
 
 def _inducing(codes, labels_mask, num_inducing: int):
