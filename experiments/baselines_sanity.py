@@ -37,6 +37,7 @@ from lgps_jax.baselines.fit import _pack
 from lgps_jax.baselines.layers import ConvTranspose
 from lgps_jax.baselines.maps import render_targets
 from lgps_jax.baselines.train import Targets, _step_all, _step_one, make_model, train
+from lgps_jax.choices import field_choices
 from lgps_jax.data import load_cornell
 from lgps_jax.data.pack import load_pack
 from lgps_jax.data.errors import DataWarning
@@ -230,13 +231,13 @@ def main(argv=None) -> None:
     source = parser.add_mutually_exclusive_group(required=True)
     source.add_argument("--root", type=Path, help="Cornell dataset folder (holding 01/)")
     source.add_argument("--pack", type=Path, help="a scene pack (lgps_jax.data.pack) of the same scenes")
-    parser.add_argument("--arch", nargs="+", default=["ggcnn", "grconvnet"], choices=["ggcnn", "grconvnet"])
+    parser.add_argument("--arch", nargs="+", default=["ggcnn", "grconvnet"], choices=field_choices(BaselineConfig, "arch"))
     parser.add_argument("--steps", type=int, default=20000, help="training steps (papers: 50 epochs x 1000 batches)")
     parser.add_argument("--batch", type=int, default=8)
     parser.add_argument("--lr", type=float, default=1e-3)
     parser.add_argument("--eval-every", type=int, default=500, help="steps between loss reports")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--compute-dtype", choices=["float32", "bfloat16"], default="float32",
+    parser.add_argument("--compute-dtype", choices=field_choices(BaselineConfig, "compute_dtype"), default="float32",
                         help="the convolutions' arithmetic (BaselineConfig.compute_dtype)")
     parser.add_argument("--tiny", action="store_true", help="small inputs and networks: a CPU smoke run")
     parser.add_argument("--bench", action="store_true", help="also time the design choices")

@@ -29,11 +29,13 @@ import lgps_jax  # noqa: F401  (XLA flags before jax)
 import jax
 import numpy as np
 
-from experiments._common import REPO, finish_percent_plot, load_scenes, machine_info, scene_candidates, smallest_pool
+from experiments._common import (REPO, experiment_encoder, finish_percent_plot, load_scenes, machine_info, scene_candidates,
+                                 smallest_pool)
 from lgps_jax import gp, label_jitter
+from lgps_jax.choices import field_choices
 from lgps_jax.encoding import encode_problem
 from lgps_jax.logreg import LogRegConfig
-from lgps_jax.select import DEFAULT_VAE, load_encoder
+from lgps_jax.select import DEFAULT_VAE
 from lgps_jax.stall import restart_on_cpu_stall
 from lgps_jax.sweep import ALL, lgps_method, load_problem, logreg_method, random_method, run_loop, run_sweep, save_problem
 
@@ -44,7 +46,7 @@ PAPER = {"LGPS (paper, full Cornell)": [(16, 66.0), (68, 76.0), (80, 80.0), (344
 def build(args) -> tuple:
     scenes = load_scenes(args.root, args.pack)
     candidates = scene_candidates(scenes, args.candidates, args.root)
-    encoder = load_encoder(args.vae)
+    encoder, encoder_name = experiment_encoder(args.vae, tiny=False)
     # Budgets run in steps up to the smallest replicate's pool; "all" takes each replicate's whole pool.
     largest = min(smallest_pool(scenes, args.replicates, args.seed), args.max_budget)
     if args.budgets:
@@ -57,7 +59,7 @@ def build(args) -> tuple:
     print(f"encoded {sum(len(c) for c in candidates)} candidates and {n_labels} labels x {jitter.codes_per_label} "
           f"({jitter}) in {t_encode:.1f} s", flush=True)
     scene_ids = [s.scene_id for s in scenes]
-    return problem, scene_ids, {"encode_seconds": t_encode, "n_candidates": int(sum(len(c) for c in candidates)),
+    return problem, scene_ids, {"encoder": encoder_name, "encode_seconds": t_encode, "n_candidates": int(sum(len(c) for c in candidates)),
                                 "n_labels": int(n_labels), "label_jitter": dataclasses.asdict(jitter)}
 
 
@@ -140,9 +142,9 @@ def main(argv=None, prog: str | None = None):
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--gp-steps", type=int, default=gp.GPConfig.steps)
     ap.add_argument("--inducing", type=int, default=gp.GPConfig.num_inducing)
-    ap.add_argument("--hyperparameters", choices=("shared", "ard", "fixed"), default=gp.GPConfig.hyperparameters,
+    ap.add_argument("--hyperparameters", choices=field_choices(gp.GPConfig, "hyperparameters"), default=gp.GPConfig.hyperparameters,
                     help="which kernel hyperparameters the ELBO fit learns")
-    ap.add_argument("--kernel", choices=("rbf", "matern52"), default=gp.GPConfig.kernel)
+    ap.add_argument("--kernel", choices=field_choices(gp.GPConfig, "kernel"), default=gp.GPConfig.kernel)
     ap.add_argument("--lengthscale", type=float, default=gp.GPConfig.lengthscale,
                     help="initial lengthscale, x the labels' mean pairwise distance")
     gp.add_selection_argument(ap)
@@ -188,7 +190,7 @@ def main(argv=None, prog: str | None = None):
             timings[name].update(loop_seconds=loop_seconds, speedup=loop_seconds / seconds,
                                  loop_matches_sweep=bool((loop.correct == result.correct).mean() > 0.99))
         summary[name], results[name] = summarise(problem, result), result
-        row = {k: round(summary[name][k]["mean"], 1) for k in ("0", "10", "20", "40", "80", "160", "320", "all") if k in summary[name]}
+        row = {k: round(v["mean"], 1) for k, v in summary[name].items()}
         print(f"{name:8s} {row}  sweep {seconds:.2f}s" + (f", loop {timings[name]['loop_seconds']:.2f}s "
               f"(x{timings[name]['speedup']:.1f})" if "loop_seconds" in timings[name] else ""), flush=True)
 

@@ -38,6 +38,7 @@ import numpy as np
 from experiments._common import (DEFAULT_CORNELL, REPO, experiment_encoder, finish_percent_plot, load_scenes,
                                  machine_info, scene_candidates, sim_camera, smallest_pool)
 from lgps_jax import gp, online
+from lgps_jax.choices import field_choices
 from lgps_jax.encoding import encode_problem
 from lgps_jax.label_jitter import LabelJitter
 from lgps_jax.select import DEFAULT_VAE
@@ -116,10 +117,10 @@ def main(argv=None) -> dict:
     ap.add_argument("--gp-steps", type=int, default=gp.GPConfig.steps)
     gp.add_selection_argument(ap)
     ap.add_argument("--refit-steps", type=int, default=online.OnlineConfig.refit_steps)
-    ap.add_argument("--online-hyperparameters", choices=("fixed", "shared", "ard"),
+    ap.add_argument("--online-hyperparameters", choices=field_choices(gp.GPConfig, "hyperparameters"),
                     default=online.OnlineConfig.gp.hyperparameters,
                     help="kernel hyperparameters of the online sessions' GP (the offline sweep's: gp.GPConfig's default)")
-    ap.add_argument("--expert-positive", choices=("candidate", "label"), default=online.OnlineConfig.expert_positive,
+    ap.add_argument("--expert-positive", choices=field_choices(online.OnlineConfig, "expert_positive"), default=online.OnlineConfig.expert_positive,
                     help="a correction's positive: a right candidate of the scene, or one of its positive rectangles")
     ap.add_argument("--stream-selection", choices=gp.SELECTION_RULES, default=online.OnlineConfig.stream_selection,
                     help="rule for the grasp executed on a stream scene (test scores use --selection)")

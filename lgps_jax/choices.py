@@ -14,6 +14,15 @@ def _literal_fields(cls) -> tuple[tuple[str, tuple], ...]:
                  if typing.get_origin(hints[f.name]) is typing.Literal)
 
 
+def field_choices(cls, name: str) -> tuple:
+    """The values the ``Literal`` field ``name`` of the dataclass ``cls`` lists, e.g. for argparse's
+    ``choices``, so that a command line offers exactly what the config accepts."""
+    fields = dict(_literal_fields(cls))
+    if name not in fields:
+        raise ValueError(f"{cls.__name__}.{name}: not a Literal field; expected one of {tuple(fields)}")
+    return fields[name]
+
+
 def check_choices(config) -> None:
     """Raises ``ValueError`` naming the field, the value and the choices where a ``Literal`` field of the
     dataclass instance ``config`` holds a value its type does not list."""

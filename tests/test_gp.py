@@ -11,6 +11,7 @@ import pytest
 from gpjax.parameters import val
 
 from lgps_jax import gp
+from lgps_jax.choices import field_choices
 from lgps_jax.select import choose
 
 CONFIG = gp.GPConfig(num_inducing=32, steps=150)
@@ -133,6 +134,14 @@ def test_selection_scores_follow_the_configured_rule():
 def test_config_rejects_unknown_choices_and_no_inducing_points(field, value):
     with pytest.raises(ValueError, match=rf"GPConfig.{field}: got {value!r}; expected "):
         dataclasses.replace(CONFIG, **{field: value})
+
+
+def test_field_choices_are_what_the_config_accepts():
+    assert field_choices(gp.GPConfig, "selection") == gp.SELECTION_RULES == ("lcb", "probability")
+    for value in field_choices(gp.GPConfig, "hyperparameters"):
+        assert dataclasses.replace(CONFIG, hyperparameters=value).hyperparameters == value
+    with pytest.raises(ValueError, match=r"GPConfig.steps: not a Literal field; expected one of \("):
+        field_choices(gp.GPConfig, "steps")
 
 
 @pytest.mark.parametrize("label", [1.0, 0.0])
