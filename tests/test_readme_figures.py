@@ -141,3 +141,10 @@ def test_the_headline_table_is_the_committed_results():
     ratios = ", ".join(f"{t['corrections_ratio']:.2f}" for t in online.values())
     assert f"**missed** ({ratios})" in dict((r[0], r[3]) for r in table[1:])[
         "online: labels to the offline 80 % level, corrections vs random"]
+
+
+@pytest.mark.parametrize("name", ["sweep_b0.25.json", "sweep_b4.json", "sweep_b1_committed.json"])
+def test_the_beta_comparison_quotes_its_sweeps(name):
+    means = json.loads((RESULTS / "vae_beta" / name).read_text())["LGPS"]
+    quoted = " / ".join(f"{means[b]['mean']:.1f}" for b in ("10", "20", "40", "80", "160", "320", "340", "all")) + " %"
+    assert quoted in " ".join(DOCUMENTS["experiments/RESULTS.md"].split()), f"RESULTS.md does not quote {name}: {quoted}"
