@@ -231,7 +231,8 @@ def main(argv=None) -> None:
     source = parser.add_mutually_exclusive_group(required=True)
     source.add_argument("--root", type=Path, help="Cornell dataset folder (holding 01/)")
     source.add_argument("--pack", type=Path, help="a scene pack (lgps_jax.data.pack) of the same scenes")
-    parser.add_argument("--arch", nargs="+", default=["ggcnn", "grconvnet"], choices=field_choices(BaselineConfig, "arch"))
+    parser.add_argument("--arch", nargs="+", default=["ggcnn", "grconvnet"],
+                        choices=field_choices(BaselineConfig, "arch"))
     parser.add_argument("--steps", type=int, default=20000, help="training steps (papers: 50 epochs x 1000 batches)")
     parser.add_argument("--batch", type=int, default=8)
     parser.add_argument("--lr", type=float, default=1e-3)

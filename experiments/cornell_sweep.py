@@ -29,8 +29,8 @@ import lgps_jax  # noqa: F401  (XLA flags before jax)
 import jax
 import numpy as np
 
-from experiments._common import (REPO, experiment_encoder, finish_percent_plot, load_scenes, machine_info, scene_candidates,
-                                 smallest_pool)
+from experiments._common import (REPO, experiment_encoder, finish_percent_plot, load_scenes, machine_info,
+                                 scene_candidates, smallest_pool)
 from lgps_jax import gp, label_jitter
 from lgps_jax.choices import field_choices
 from lgps_jax.encoding import encode_problem
@@ -59,8 +59,9 @@ def build(args) -> tuple:
     print(f"encoded {sum(len(c) for c in candidates)} candidates and {n_labels} labels x {jitter.codes_per_label} "
           f"({jitter}) in {t_encode:.1f} s", flush=True)
     scene_ids = [s.scene_id for s in scenes]
-    return problem, scene_ids, {"encoder": encoder_name, "encode_seconds": t_encode, "n_candidates": int(sum(len(c) for c in candidates)),
-                                "n_labels": int(n_labels), "label_jitter": dataclasses.asdict(jitter)}
+    return problem, scene_ids, {"encoder": encoder_name, "encode_seconds": t_encode,
+                                "n_candidates": int(sum(len(c) for c in candidates)), "n_labels": int(n_labels),
+                                "label_jitter": dataclasses.asdict(jitter)}
 
 
 def timed(fn, *args):
@@ -142,8 +143,8 @@ def main(argv=None, prog: str | None = None):
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--gp-steps", type=int, default=gp.GPConfig.steps)
     ap.add_argument("--inducing", type=int, default=gp.GPConfig.num_inducing)
-    ap.add_argument("--hyperparameters", choices=field_choices(gp.GPConfig, "hyperparameters"), default=gp.GPConfig.hyperparameters,
-                    help="which kernel hyperparameters the ELBO fit learns")
+    ap.add_argument("--hyperparameters", choices=field_choices(gp.GPConfig, "hyperparameters"),
+                    default=gp.GPConfig.hyperparameters, help="which kernel hyperparameters the ELBO fit learns")
     ap.add_argument("--kernel", choices=field_choices(gp.GPConfig, "kernel"), default=gp.GPConfig.kernel)
     ap.add_argument("--lengthscale", type=float, default=gp.GPConfig.lengthscale,
                     help="initial lengthscale, x the labels' mean pairwise distance")

@@ -147,4 +147,5 @@ def test_the_headline_table_is_the_committed_results():
 def test_the_beta_comparison_quotes_its_sweeps(name):
     means = json.loads((RESULTS / "vae_beta" / name).read_text())["LGPS"]
     quoted = " / ".join(f"{means[b]['mean']:.1f}" for b in ("10", "20", "40", "80", "160", "320", "340", "all")) + " %"
-    assert quoted in " ".join(DOCUMENTS["experiments/RESULTS.md"].split()), f"RESULTS.md does not quote {name}: {quoted}"
+    text = " ".join(DOCUMENTS["experiments/RESULTS.md"].split())  # the quote may break across lines
+    assert quoted in text, f"RESULTS.md does not quote {name}: {quoted}"
