@@ -143,7 +143,8 @@ def test_the_headline_table_is_the_committed_results():
         "online: labels to the offline 80 % level, corrections vs random"]
 
 
-@pytest.mark.parametrize("name", ["sweep_b0.25.json", "sweep_b4.json", "sweep_b1_committed.json"])
+@pytest.mark.parametrize("name", [f"sweep_{vae}_seed{seed}.json" for vae, seed in (
+    ("b0.25", 0), ("b4", 0), ("b1_committed", 0), ("b0.25", 5), ("b1_committed", 5), ("b0.25", 10), ("b1_committed", 10))])
 def test_the_beta_comparison_quotes_its_sweeps(name):
     means = json.loads((RESULTS / "vae_beta" / name).read_text())["LGPS"]
     quoted = " / ".join(f"{means[b]['mean']:.1f}" for b in ("10", "20", "40", "80", "160", "320", "340", "all")) + " %"
