@@ -16,6 +16,7 @@ Synthetic codes (N(0, 1)) and labels; the fits' masks hold the table sweep's bud
 ``experiments/results/batching_{backend}.json`` and ``.png``.
 
     python -m experiments.bench_batching [--batch 40] [--codes 5750] [--inner 20] [--repeats 5]
+        [--elbo-predictive quadratic]   (GPConfig.elbo_predictive; writes batching_{backend}_quadratic.*)
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ import numpy as np
 
 from experiments._common import first_and_median_seconds, machine_info
 from lgps_jax import gp
+from lgps_jax.choices import field_choices
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -71,7 +73,7 @@ def _step_pieces(config: gp.GPConfig, codes, labels, mask):
     flat, unravel = jax.flatten_util.ravel_pytree(params)
 
     def elbo_gradient(flat_params, c):  # parameters batched too, so every fit factors its own K_zz
-        loss = lambda f: gp.negative_elbo(eqx.combine(unravel(f), static), c, labels, mask)  # noqa: E731
+        loss = lambda f: gp.negative_elbo(eqx.combine(unravel(f), static), c, labels, mask, config)  # noqa: E731
         return jax.grad(loss)(flat_params)
 
     return {
@@ -121,17 +123,22 @@ def main(argv=None) -> dict:
     parser.add_argument("--codes", type=int, default=5750, help="padded codes per fit")
     parser.add_argument("--inner", type=int, default=20, help="repetitions of a piece inside one program")
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--elbo-predictive", choices=field_choices(gp.GPConfig, "elbo_predictive"),
+                        default=gp.GPConfig.elbo_predictive, help="GPConfig.elbo_predictive of every fit")
     parser.add_argument("--out", default="experiments/results")
     args = parser.parse_args(argv)
-    config = gp.GPConfig()
+    config = gp.GPConfig(elbo_predictive=args.elbo_predictive)
     results = {**bench(args.batch, args.codes, args.inner, args.repeats, config), "batch": args.batch,
                "codes": args.codes, "inner": args.inner, "repeats": args.repeats,
-               "gp_config": {"num_inducing": config.num_inducing, "steps": config.steps, "kernel": config.kernel},
+               "gp_config": {"num_inducing": config.num_inducing, "steps": config.steps, "kernel": config.kernel,
+                             "elbo_predictive": config.elbo_predictive},
                "machine": machine_info()}
     backend = results["machine"]["backend"]
+    stem = f"batching_{backend}" + ("" if config.elbo_predictive == gp.GPConfig.elbo_predictive
+                                    else f"_{config.elbo_predictive}")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / f"batching_{backend}.json").write_text(json.dumps(results, indent=2))
+    (out / f"{stem}.json").write_text(json.dumps(results, indent=2))
 
     names = list(results["pieces"]) + ["whole fit (100 steps)"]
     gains = [results["pieces"][n]["gain"] for n in results["pieces"]] + [results["fits"]["gain"]]
@@ -146,7 +153,7 @@ def main(argv=None) -> dict:
     ax.set_title(f"SVGP fit pieces, M={config.num_inducing}, N={args.codes}, D=32 ({devices})", fontsize=9)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(out / f"batching_{backend}.png", dpi=120)
+    fig.savefig(out / f"{stem}.png", dpi=120)
 
     for name, r in results["pieces"].items():
         print(f"{name:28s} one {r['one_ms']:8.3f} ms   {args.batch} vmapped {r['batch_ms']:8.3f} ms   gain {r['gain']:5.1f}x")

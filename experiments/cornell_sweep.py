@@ -146,6 +146,8 @@ def main(argv=None, prog: str | None = None):
     ap.add_argument("--hyperparameters", choices=field_choices(gp.GPConfig, "hyperparameters"),
                     default=gp.GPConfig.hyperparameters, help="which kernel hyperparameters the ELBO fit learns")
     ap.add_argument("--kernel", choices=field_choices(gp.GPConfig, "kernel"), default=gp.GPConfig.kernel)
+    ap.add_argument("--elbo-predictive", choices=field_choices(gp.GPConfig, "elbo_predictive"),
+                    default=gp.GPConfig.elbo_predictive)
     ap.add_argument("--lengthscale", type=float, default=gp.GPConfig.lengthscale,
                     help="initial lengthscale, x the labels' mean pairwise distance")
     gp.add_selection_argument(ap)
@@ -171,7 +173,8 @@ def main(argv=None, prog: str | None = None):
                 arrays = dict(f)
             np.savez_compressed(args.save_problem, scene_ids=np.array(scene_ids), **arrays)
     gp_config = gp.GPConfig(steps=args.gp_steps, num_inducing=args.inducing, hyperparameters=args.hyperparameters,
-                            kernel=args.kernel, lengthscale=args.lengthscale, selection=args.selection)
+                            kernel=args.kernel, lengthscale=args.lengthscale, selection=args.selection,
+                            elbo_predictive=args.elbo_predictive)
     methods = {"LGPS": lgps_method(gp_config), "Ours-LR": logreg_method(LogRegConfig(), gp_config),
                "random": random_method(gp_config)}
     methods = {k: v for k, v in methods.items() if k in args.methods.split(",")}

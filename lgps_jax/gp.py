@@ -66,6 +66,12 @@ class GPConfig:
       kernel_engine: how kernel matrices are computed: ``"matmul"`` from scaled squared distances
         (:mod:`lgps_jax.kernels`, ~4x faster ELBO gradients on CPU) or ``"pairwise"``, gpjax's
         double-vmap ``DenseKernelComputation`` (the reference, kept for the benchmark).
+      elbo_predictive: how a fit's ELBO gets the marginals q(f(x)) of the labels' codes:
+        ``"gpjax"``, the family's own predictive (a triangular solve of the wide cross-covariance
+        L^-1 K_zx), or ``"quadratic"``, :func:`quadratic_moments` (the same moments without that
+        solve; the ELBO agrees to float32 rounding, fits run 1.6x faster on the 2-core CPU,
+        ``experiments/RESULTS.md``, label-budget sweep). Every committed result uses ``"gpjax"``;
+        scoring candidates (:func:`predict`) always does.
       num_inducing: M; budgets up to M are exact (inducing = training points).
       steps, learning_rate: Adam iterations and step size of the ELBO fit.
       lengthscale: initial lengthscale, as a multiple of the labels' mean pairwise distance.
@@ -89,6 +95,7 @@ class GPConfig:
     kernel: Literal["rbf", "matern52"] = "rbf"
     hyperparameters: Literal["shared", "ard", "fixed"] = "shared"
     kernel_engine: Literal["matmul", "pairwise"] = "matmul"
+    elbo_predictive: Literal["gpjax", "quadratic"] = "gpjax"
     num_inducing: int = 128
     steps: int = 100
     learning_rate: float = 0.05
@@ -198,10 +205,40 @@ def frozen_kernel_gradients(grads, config: GPConfig):
     return eqx.tree_at(lambda q: q.model.prior.kernel, grads, replace_fn=lambda k: jax.tree.map(jnp.zeros_like, k))
 
 
-def negative_elbo(q, codes, labels, labels_mask):
-    """-ELBO of the classifier on padded labels: codes (N, D), labels (N,) in {0, 1}, mask (N,)."""
-    qx = q.condition(None)(codes, covariance="diagonal")
-    ell = q.model.likelihood.expected_log_likelihood(labels[:, None], qx.mean[:, None], qx.variance[:, None])
+def quadratic_moments(q, codes) -> tuple[jax.Array, jax.Array]:
+    """The marginal mean and variance ``(N,)`` each of a whitened family at ``codes (N, D)``, with
+    no solve against the wide cross-covariance ``K_zx (M, N)``.
+
+    With ``K_zz = L L^T`` and ``q(v) = N(mu, R R^T)``, gpjax's predictive solves ``A = L^-1 K_zx``
+    and takes ``A^T mu`` and ``k_xx - |A|^2 + |R^T A|^2`` per column. The same moments are
+    ``K_xz (L^-T mu)`` and ``k_xx + diag(K_xz C K_zx)`` with ``C = L^-T (R R^T - I) L^-1``, an
+    ``(M, M)`` matrix from small solves: the ``(M, N)`` work is then one product forward and two
+    backward, where gpjax's form makes six operations of that size, its wide solve among them, the
+    piece that batches worst on a GPU (``experiments/bench_batching.py``).
+    """
+    kernel, jitter = q.model.prior.kernel, q.model.prior.jitter
+    z = val(q.inducing_inputs)
+    eye = jnp.eye(z.shape[0], dtype=z.dtype)
+    l_inv = jsp.linalg.solve_triangular(jnp.linalg.cholesky(kernel.gram(z).as_matrix() + jitter * eye), eye,
+                                        lower=True)
+    root_t = val(q.variational_root_covariance).T @ l_inv
+    c = root_t.T @ root_t - l_inv.T @ l_inv
+    kzx = kernel.cross_covariance(z, codes)
+    mean = kzx.T @ (l_inv.T @ val(q.variational_mean)[:, 0])
+    # C's two terms cancel to O(1) from O(1 / jitter): float32 rounding may dip below zero.
+    variance = jnp.maximum(jax.vmap(lambda x: kernel(x, x))(codes) + jnp.sum(kzx * (c @ kzx), axis=0), 0.0)
+    return mean, variance + jitter
+
+
+def negative_elbo(q, codes, labels, labels_mask, config: GPConfig = GPConfig()):
+    """-ELBO of the classifier on padded labels: codes (N, D), labels (N,) in {0, 1}, mask (N,);
+    the marginals computed as ``config.elbo_predictive`` says."""
+    if config.elbo_predictive == "quadratic":
+        mean, variance = quadratic_moments(q, codes)
+    else:
+        qx = q.condition(None)(codes, covariance="diagonal")
+        mean, variance = qx.mean, qx.variance
+    ell = q.model.likelihood.expected_log_likelihood(labels[:, None], mean[:, None], variance[:, None])
     return -(jnp.sum(jnp.where(labels_mask, ell.reshape(-1), 0.0)) - q.prior_kl())
 
 
@@ -229,7 +266,7 @@ def fit(codes, labels, labels_mask, key, config: GPConfig = GPConfig()) -> Prefe
     learn_inducing = labels_mask.sum() > config.num_inducing
 
     def loss(p):
-        return negative_elbo(eqx.combine(p, static), codes, labels, labels_mask)
+        return negative_elbo(eqx.combine(p, static), codes, labels, labels_mask, config)
 
     def step(carry, _):
         p, state = carry

@@ -129,7 +129,7 @@ def refit(model: gp.PreferenceGP, codes, labels, labels_mask, config: gp.GPConfi
     optimizer = optax.adam(config.learning_rate)
 
     def loss(p):
-        return gp.negative_elbo(eqx.combine(p, static), codes, labels, labels_mask)
+        return gp.negative_elbo(eqx.combine(p, static), codes, labels, labels_mask, config)
 
     def step(_, carry):
         p, state = carry

@@ -56,14 +56,43 @@ def test_kernel_hyperparameters_learned_as_configured(hyperparameters, shape):
         assert int(np.argmin(lengthscale)) == 0
 
 
-def test_padded_masked_fit_equals_unpadded_fit():
+@pytest.mark.parametrize("elbo_predictive", field_choices(gp.GPConfig, "elbo_predictive"))
+def test_padded_masked_fit_equals_unpadded_fit(elbo_predictive):
+    config = dataclasses.replace(CONFIG, elbo_predictive=elbo_predictive)
     x, y = _toy()
     xt = jax.random.normal(jax.random.key(3), (50, 4))
-    plain = gp.fit(x, y, jnp.ones(30, bool), jax.random.key(1), CONFIG)
+    plain = gp.fit(x, y, jnp.ones(30, bool), jax.random.key(1), config)
     junk = jax.random.normal(jax.random.key(9), (12, 4)) * 3
     padded = gp.fit(jnp.concatenate([x, junk]), jnp.concatenate([y, jnp.ones(12)]),
-                    jnp.arange(42) < 30, jax.random.key(1), CONFIG)
+                    jnp.arange(42) < 30, jax.random.key(1), config)
     np.testing.assert_allclose(gp.predict(padded, xt)[0], gp.predict(plain, xt)[0], atol=2e-4)
+
+
+@pytest.mark.parametrize("n_labels, num_inducing", [(5, 32), (30, 32), (60, 16)])
+def test_quadratic_moments_equal_gpjax_s_predictive(n_labels, num_inducing):
+    # Parked slots (5 labels), inducing inputs = the labels (30), learned inducing inputs (60 > 16).
+    x, y = _toy(n=60)
+    mask = jnp.arange(60) < n_labels
+    model = gp.fit(x, y, mask, jax.random.key(2), gp.GPConfig(num_inducing=num_inducing, steps=150))
+    xt = jax.random.normal(jax.random.key(5), (80, 4))
+    _, mean, variance = gp.predict(model, xt)
+    q_mean, q_variance = gp.quadratic_moments(model.q, xt)
+    np.testing.assert_allclose(q_mean, mean, atol=1e-4)
+    np.testing.assert_allclose(q_variance, variance, atol=1e-3)
+    quadratic = gp.GPConfig(num_inducing=num_inducing, elbo_predictive="quadratic")
+    assert float(gp.negative_elbo(model.q, x, y, mask, quadratic)) == pytest.approx(
+        float(gp.negative_elbo(model.q, x, y, mask)), rel=1e-4)
+
+
+@pytest.mark.parametrize("kernel", field_choices(gp.GPConfig, "kernel"))
+def test_fits_through_the_quadratic_moments_equal_gpjax_s_fits(kernel):
+    x, y = _toy()
+    xt = jax.random.normal(jax.random.key(6), (200, 4))
+    config = dataclasses.replace(CONFIG, kernel=kernel)
+    reference = gp.fit(x, y, jnp.ones(30, bool), jax.random.key(1), config)
+    quadratic = gp.fit(x, y, jnp.ones(30, bool), jax.random.key(1),
+                       dataclasses.replace(config, elbo_predictive="quadratic"))
+    np.testing.assert_allclose(gp.predict(quadratic, xt)[0], gp.predict(reference, xt)[0], atol=1e-3)
 
 
 @pytest.mark.parametrize("n_masked", [0, 1, 2, 37, 130])
@@ -130,7 +159,8 @@ def test_selection_scores_follow_the_configured_rule():
 
 
 @pytest.mark.parametrize("field, value", [("selection", "ucb"), ("kernel", "rbf52"), ("hyperparameters", "fix"),
-                                          ("kernel_engine", "dense"), ("num_inducing", 0)])
+                                          ("kernel_engine", "dense"), ("elbo_predictive", "solve"),
+                                          ("num_inducing", 0)])
 def test_config_rejects_unknown_choices_and_no_inducing_points(field, value):
     with pytest.raises(ValueError, match=rf"GPConfig.{field}: got {value!r}; expected "):
         dataclasses.replace(CONFIG, **{field: value})

@@ -169,7 +169,12 @@ def test_the_committed_results_ran_on_the_library_defaults(name):
     that would leave them stale fails here."""
     meta = json.loads((Path(__file__).resolve().parents[1] / "experiments" / "results" / f"{name}.json")
                       .read_text())["_meta"]
-    assert meta["gp_config"] == dataclasses.asdict(gp.GPConfig())
+    defaults = dataclasses.asdict(gp.GPConfig())
+    # Fields added after these runs, with the value that every earlier run used as their default.
+    older = {"elbo_predictive": "gpjax"}
+    assert all(defaults[field] == value for field, value in older.items())
+    assert set(defaults) - set(meta["gp_config"]) <= set(older)
+    assert {**defaults, **meta["gp_config"]} == defaults
     assert meta["replicates"] == 5
     if name.endswith("sweep"):
         assert meta["label_jitter"] == dataclasses.asdict(LabelJitter(seed=meta["seed"]))
