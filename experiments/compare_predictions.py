@@ -1,13 +1,15 @@
 """Paired comparison of two sweeps' predictions: which test-scene choices one gets right and the other wrong.
 
     python -m experiments.compare_predictions A_predictions.jsonl.gz B_predictions.jsonl[.gz] [--methods LGPS]
+    python -m experiments.compare_predictions P.jsonl P.jsonl --methods LGPS --b-methods LGPS-quadratic
 
 Two sweeps on the same problem (same splits, label draws and fit keys) differ only where the change
 between them acts, so per-budget means hide most of the signal in replicate noise while the pairs
 do not: each (method, budget, replicate, test scene) is one trial, "gained" where B is right and A
 wrong, "lost" the other way round, and an exact two-sided sign test (binomial, p = 1/2) on the
 discordant pairs says how likely that split is by chance. Prints one line per method and writes
-``--out`` (JSON: per method the totals and the per-budget counts).
+``--out`` (JSON: per method the totals and the per-budget counts). ``--b-methods`` pairs each of
+A's methods with another of B's, e.g. two variants that one sweep ran side by side.
 """
 
 from __future__ import annotations
@@ -26,24 +28,30 @@ def read_predictions(path: Path) -> dict[tuple, bool]:
             for r in read_prediction_rows(path)}
 
 
-def paired_counts(a: dict[tuple, bool], b: dict[tuple, bool], methods: list[str]) -> dict:
+def paired_counts(a: dict[tuple, bool], b: dict[tuple, bool], methods: list[str],
+                  b_methods: list[str] | None = None) -> dict:
     """Per method: trials, gained (b right, a wrong), lost, the sign test's p, and the same per budget.
 
+    ``b_methods`` (default ``methods``) names, for each of A's methods, the method of B it pairs with.
     Raises ``ValueError`` when the two runs do not hold the same trials of a method.
     """
+    b_methods = methods if b_methods is None else b_methods
+    if len(b_methods) != len(methods):
+        raise ValueError(f"b_methods {b_methods}: expected one per method of {methods}")
     result = {}
-    for method in methods:
+    for method, b_method in zip(methods, b_methods):
         keys_a = {k for k in a if k[0] == method}
-        keys_b = {k for k in b if k[0] == method}
+        keys_b = {(method,) + k[1:] for k in b if k[0] == b_method}
         if not keys_a or keys_a != keys_b:
             raise ValueError(f"method {method}: {len(keys_a)} trials in A and {len(keys_b)} in B, "
                              f"{len(keys_a ^ keys_b)} in one only; expected the same sweep run twice")
         per_budget = defaultdict(lambda: {"gained": 0, "lost": 0, "trials": 0})
         for key in sorted(keys_a):
             cell = per_budget[key[1]]
+            right_b = b[(b_method,) + key[1:]]
             cell["trials"] += 1
-            cell["gained"] += b[key] and not a[key]
-            cell["lost"] += a[key] and not b[key]
+            cell["gained"] += right_b and not a[key]
+            cell["lost"] += a[key] and not right_b
         gained = sum(c["gained"] for c in per_budget.values())
         lost = sum(c["lost"] for c in per_budget.values())
         result[method] = {"trials": len(keys_a), "gained": gained, "lost": lost, "sign_test_p": sign_test_p(gained, lost),
@@ -56,9 +64,11 @@ def main(argv=None) -> None:
     ap.add_argument("a", type=Path, help="the reference run's predictions")
     ap.add_argument("b", type=Path, help="the changed run's predictions")
     ap.add_argument("--methods", default="LGPS", help="comma-separated")
+    ap.add_argument("--b-methods", default=None, help="B's method for each of --methods (default: the same)")
     ap.add_argument("--out", type=Path, default=None, help="JSON of the counts")
     args = ap.parse_args(argv)
-    counts = paired_counts(read_predictions(args.a), read_predictions(args.b), args.methods.split(","))
+    counts = paired_counts(read_predictions(args.a), read_predictions(args.b), args.methods.split(","),
+                           args.b_methods.split(",") if args.b_methods else None)
     for method, c in counts.items():
         print(f"{method}: {c['trials']} paired choices, B right where A wrong {c['gained']}, "
               f"A right where B wrong {c['lost']}, sign test p = {c['sign_test_p']:.2g}")

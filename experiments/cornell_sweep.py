@@ -15,6 +15,10 @@ run as a Python loop of jitted single fits in the same process for the speed rat
 Writes under ``experiments/results/``: ``cornell_sweep.json`` ({method: {budget: {mean, std,
 scores}}} + timings, device, versions), ``cornell_predictions.jsonl`` (one line per method, budget,
 replicate and test scene: exactly the grasp that was scored) and ``cornell_sweep.png``.
+
+``--methods LGPS,LGPS-quadratic --loop all`` also runs LGPS with ``GPConfig.elbo_predictive =
+"quadratic"`` (the ELBO's marginals without gpjax's wide triangular solve), so that the two forms'
+speed and choices compare in one process, on the same fits' keys.
 """
 
 from __future__ import annotations
@@ -146,8 +150,6 @@ def main(argv=None, prog: str | None = None):
     ap.add_argument("--hyperparameters", choices=field_choices(gp.GPConfig, "hyperparameters"),
                     default=gp.GPConfig.hyperparameters, help="which kernel hyperparameters the ELBO fit learns")
     ap.add_argument("--kernel", choices=field_choices(gp.GPConfig, "kernel"), default=gp.GPConfig.kernel)
-    ap.add_argument("--elbo-predictive", choices=field_choices(gp.GPConfig, "elbo_predictive"),
-                    default=gp.GPConfig.elbo_predictive)
     ap.add_argument("--lengthscale", type=float, default=gp.GPConfig.lengthscale,
                     help="initial lengthscale, x the labels' mean pairwise distance")
     gp.add_selection_argument(ap)
@@ -173,9 +175,9 @@ def main(argv=None, prog: str | None = None):
                 arrays = dict(f)
             np.savez_compressed(args.save_problem, scene_ids=np.array(scene_ids), **arrays)
     gp_config = gp.GPConfig(steps=args.gp_steps, num_inducing=args.inducing, hyperparameters=args.hyperparameters,
-                            kernel=args.kernel, lengthscale=args.lengthscale, selection=args.selection,
-                            elbo_predictive=args.elbo_predictive)
+                            kernel=args.kernel, lengthscale=args.lengthscale, selection=args.selection)
     methods = {"LGPS": lgps_method(gp_config), "Ours-LR": logreg_method(LogRegConfig(), gp_config),
+               "LGPS-quadratic": lgps_method(dataclasses.replace(gp_config, elbo_predictive="quadratic")),
                "random": random_method(gp_config)}
     methods = {k: v for k, v in methods.items() if k in args.methods.split(",")}
     summary, timings, results = {}, {}, {}

@@ -70,7 +70,7 @@ class GPConfig:
         ``"gpjax"``, the family's own predictive (a triangular solve of the wide cross-covariance
         L^-1 K_zx), or ``"quadratic"``, :func:`quadratic_moments` (the same moments without that
         solve; the ELBO agrees to float32 rounding; the Cornell sweep's fits run 1.3x faster
-        vmapped and 1.6x looped on the 2-core CPU, ``experiments/RESULTS.md``, label-budget sweep). Every committed result uses ``"gpjax"``;
+        vmapped and 1.5x looped on the 2-core CPU, ``experiments/RESULTS.md``, label-budget sweep). Every committed result uses ``"gpjax"``;
         scoring candidates (:func:`predict`) always does.
       num_inducing: M; budgets up to M are exact (inducing = training points).
       steps, learning_rate: Adam iterations and step size of the ELBO fit.

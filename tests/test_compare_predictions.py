@@ -26,6 +26,15 @@ def test_counts_the_discordant_pairs_per_budget_and_tests_their_split():
     assert paired_counts(a, a, ["LGPS"])["LGPS"]["sign_test_p"] == 1.0
 
 
+def test_pairs_a_method_of_a_with_another_of_b():
+    a = _rows([True, False, False, True])
+    both = {**a, **{("LGPS-quadratic",) + k[1:]: not c for k, c in a.items()}}
+    c = paired_counts(both, both, ["LGPS"], ["LGPS-quadratic"])["LGPS"]
+    assert (c["trials"], c["gained"], c["lost"]) == (4, 2, 2)
+    with pytest.raises(ValueError, match="expected one per method"):
+        paired_counts(both, both, ["LGPS"], [])
+
+
 def test_different_sweeps_are_refused():
     with pytest.raises(ValueError, match="method LGPS: 5 trials in A and 4 in B"):
         paired_counts(_rows([True] * 5), _rows([True] * 4), ["LGPS"])

@@ -152,15 +152,14 @@ def test_the_beta_comparison_quotes_its_sweeps(name):
     assert quoted in text, f"RESULTS.md does not quote {name}: {quoted}"
 
 
-def test_the_elbo_predictive_comparison_quotes_its_sweeps():
-    timings = {name: json.loads((RESULTS / "elbo_predictive" / f"{name}_sweep.json").read_text())["_meta"]["timings"]
-               ["LGPS"] for name in ("quadratic", "gpjax")}
-    q, g = timings["quadratic"], timings["gpjax"]
+def test_the_elbo_predictive_comparison_quotes_its_sweep():
+    timings = json.loads((RESULTS / "elbo_predictive" / "elbo_predictive_sweep.json").read_text())["_meta"]["timings"]
+    q, g = timings["LGPS-quadratic"], timings["LGPS"]
     faster = f"{g['sweep_seconds'] / q['sweep_seconds']:.1f}x faster vmapped"
+    looped = f"{g['loop_seconds'] / q['loop_seconds']:.1f}x looped"
     results = " ".join(DOCUMENTS["experiments/RESULTS.md"].split())
     assert (f"takes {q['sweep_seconds']:.1f} s vmapped and {q['loop_seconds']:.1f} s looped with the quadratic "
             f"form, against {g['sweep_seconds']:.1f} s and {g['loop_seconds']:.1f} s with gpjax's: {faster}, "
-            f"{g['loop_seconds'] / q['loop_seconds']:.1f}x looped") in results
-    assert f"({q['speedup']:.1f}x and {g['speedup']:.2f}x)" in results  # loop / vmapped of each
-    readme = " ".join(DOCUMENTS["README.md"].split())
-    assert f"runs the CPU sweep {faster} and {g['loop_seconds'] / q['loop_seconds']:.1f}x looped" in readme
+            f"{looped}") in results
+    assert f"({q['speedup']:.2f}x and {g['speedup']:.2f}x)" in results  # loop / vmapped of each
+    assert f"runs the CPU sweep {faster} and {looped}" in " ".join(DOCUMENTS["README.md"].split())
