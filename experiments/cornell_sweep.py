@@ -161,6 +161,15 @@ def main(argv=None, prog: str | None = None):
     ap.add_argument("--tag", default="cornell")
     label_jitter.add_arguments(ap)
     args = ap.parse_args(argv)
+    gp_config = gp.GPConfig(steps=args.gp_steps, num_inducing=args.inducing, hyperparameters=args.hyperparameters,
+                            kernel=args.kernel, lengthscale=args.lengthscale, selection=args.selection)
+    known = {"LGPS": lgps_method(gp_config), "Ours-LR": logreg_method(LogRegConfig(), gp_config),
+             "LGPS-quadratic": lgps_method(dataclasses.replace(gp_config, elbo_predictive="quadratic")),
+             "random": random_method(gp_config)}
+    asked = args.methods.split(",")
+    if unknown := [m for m in asked if m not in known]:
+        ap.error(f"--methods: unknown {unknown}; expected some of {list(known)}")  # before the minutes of encoding
+    methods = {k: v for k, v in known.items() if k in asked}
 
     info = {}
     if args.problem:
@@ -174,12 +183,6 @@ def main(argv=None, prog: str | None = None):
             with np.load(args.save_problem) as f:
                 arrays = dict(f)
             np.savez_compressed(args.save_problem, scene_ids=np.array(scene_ids), **arrays)
-    gp_config = gp.GPConfig(steps=args.gp_steps, num_inducing=args.inducing, hyperparameters=args.hyperparameters,
-                            kernel=args.kernel, lengthscale=args.lengthscale, selection=args.selection)
-    methods = {"LGPS": lgps_method(gp_config), "Ours-LR": logreg_method(LogRegConfig(), gp_config),
-               "LGPS-quadratic": lgps_method(dataclasses.replace(gp_config, elbo_predictive="quadratic")),
-               "random": random_method(gp_config)}
-    methods = {k: v for k, v in methods.items() if k in args.methods.split(",")}
     summary, timings, results = {}, {}, {}
     for name, method in methods.items():
         # Timed calls include compilation (one program for the sweep, one for the loop's single fit);

@@ -184,3 +184,14 @@ def test_the_committed_results_ran_on_the_library_defaults(name):
         assert (meta["refit_steps"], meta["expert_positive"], meta["online_hyperparameters"],
                 meta["stream_selection"]) == (session.refit_steps, session.expert_positive,
                                               session.gp.hyperparameters, session.stream_selection)
+
+
+def test_the_cornell_sweep_refuses_an_unknown_method_before_any_work(capsys, tmp_path):
+    from experiments import cornell_sweep
+
+    # A misspelt method used to be dropped without a word, after minutes of encoding.
+    with pytest.raises(SystemExit) as exit_info:
+        cornell_sweep.main(["--methods", "LGPS,LGPS-quadatic", "--root", str(tmp_path / "absent")])
+    assert exit_info.value.code == 2
+    assert "--methods: unknown ['LGPS-quadatic']; expected some of ['LGPS', 'Ours-LR', 'LGPS-quadratic', 'random']" \
+        in capsys.readouterr().err
