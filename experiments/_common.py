@@ -29,6 +29,19 @@ def load_scenes(root: str | Path | None = None, pack: str | Path | None = None):
         return load_cornell(root or DEFAULT_CORNELL)
 
 
+def parse_budgets(text: str) -> list[int]:
+    """``--budgets "0,10,all"`` -> ``[0, 10, lgps_jax.sweep.ALL]``; stops the script on anything else."""
+    from lgps_jax.sweep import ALL
+
+    try:
+        budgets = [ALL if b.strip().lower() == "all" else int(b) for b in text.split(",")]
+    except ValueError:
+        budgets = None
+    if budgets is None or any(b < 0 and b != ALL for b in budgets):
+        raise SystemExit(f"--budgets {text!r}: expected comma-separated label counts >= 0 or 'all'")
+    return budgets
+
+
 def experiment_encoder(vae: str | Path | None, tiny: bool, camera=None):
     """The encoder an experiment runs with and its name for the results: ``(Encoder, str)``.
 

@@ -38,7 +38,7 @@ import lgps_jax  # noqa: F401  (XLA flags before jax)
 import jax
 import numpy as np
 
-from experiments._common import REPO, load_scenes, machine_info, scene_candidates
+from experiments._common import REPO, load_scenes, machine_info, parse_budgets, scene_candidates
 from experiments.cornell_sweep import budget_key, plot, summarise
 from lgps_jax.baselines import BaselineConfig, Labels, fit_and_predict
 from lgps_jax.baselines.cnn_ablation import CNNConfig, fit_and_select
@@ -58,14 +58,6 @@ STEPS = {"Ours-CNN": 1000, "GG-CNN": 10000, "GR-ConvNet": 5000}
 # (5 x 50 steps; 10 x 100 under a 3,000-step cap) ended GG-CNN in that first phase (0 % right).
 MAP_EARLY_STOP = {"eval_every": 100, "patience": 1000}
 TINY_STEPS = 6
-
-
-def parse_budgets(text: str) -> list[int]:
-    """``"0,10,all"`` -> ``[0, 10, ALL]``."""
-    try:
-        return [ALL if b.strip().lower() == "all" else int(b) for b in text.split(",")]
-    except ValueError:
-        raise SystemExit(f"--budgets {text!r}: expected comma-separated integers or 'all'") from None
 
 
 def per_method(flag: str, text: str | None, defaults: dict, convert):

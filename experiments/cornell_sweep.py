@@ -34,7 +34,7 @@ import jax
 import numpy as np
 
 from experiments._common import (REPO, experiment_encoder, finish_percent_plot, load_scenes, machine_info,
-                                 scene_candidates, smallest_pool)
+                                 parse_budgets, scene_candidates, smallest_pool)
 from lgps_jax import gp, label_jitter
 from lgps_jax.choices import field_choices
 from lgps_jax.encoding import encode_problem
@@ -47,15 +47,13 @@ PAPER = {"LGPS (paper, full Cornell)": [(16, 66.0), (68, 76.0), (80, 80.0), (344
          "GR-ConvNet (paper)": [(68, 55.0)], "GG-CNN (paper)": [(68, 49.0)], "random (paper)": [(0, 29.0)]}
 
 
-def build(args) -> tuple:
+def build(args, budgets: list[int] | None) -> tuple:
     scenes = load_scenes(args.root, args.pack)
     candidates = scene_candidates(scenes, args.candidates, args.root)
     encoder, encoder_name = experiment_encoder(args.vae, tiny=False)
     # Budgets run in steps up to the smallest replicate's pool; "all" takes each replicate's whole pool.
     largest = min(smallest_pool(scenes, args.replicates, args.seed), args.max_budget)
-    if args.budgets:
-        budgets = [ALL if b == "all" else int(b) for b in args.budgets.split(",")]
-    else:
+    if budgets is None:
         budgets = list(range(0, largest + 1, args.budget_step)) + [ALL]
     jitter = label_jitter.from_arguments(args)
     problem, t_encode = encode_problem(encoder, scenes, candidates, budgets, args.replicates, args.seed, jitter)
@@ -170,6 +168,7 @@ def main(argv=None, prog: str | None = None):
     if unknown := [m for m in asked if m not in known]:
         ap.error(f"--methods: unknown {unknown}; expected some of {list(known)}")  # before the minutes of encoding
     methods = {k: v for k, v in known.items() if k in asked}
+    budgets = parse_budgets(args.budgets) if args.budgets else None
 
     info = {}
     if args.problem:
@@ -177,7 +176,7 @@ def main(argv=None, prog: str | None = None):
         with np.load(args.problem) as f:
             scene_ids = list(f["scene_ids"]) if "scene_ids" in f.files else None
     else:
-        problem, scene_ids, info = build(args)
+        problem, scene_ids, info = build(args, budgets)
         if args.save_problem:
             save_problem(problem, args.save_problem)
             with np.load(args.save_problem) as f:

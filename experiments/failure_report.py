@@ -126,7 +126,11 @@ def main(argv=None) -> None:
     ap.add_argument("--out", type=Path, default=REPO / "experiments" / "results" / "failure_report.json")
     args = ap.parse_args(argv)
     methods = set(args.methods.split(","))
-    rows = [r for r in read_prediction_rows(args.predictions) if r["method"] in methods]
+    every_row = read_prediction_rows(args.predictions)
+    present = {r["method"] for r in every_row}
+    if missing := sorted(methods - present):
+        ap.error(f"--methods: {missing} not in {args.predictions}; it holds {sorted(present)}")
+    rows = [r for r in every_row if r["method"] in methods]
     scenes = load_scenes(args.root)
     positives = {s.scene_id: s.positives for s in scenes}
     result = report(rows, positives)

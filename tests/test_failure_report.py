@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
-import numpy as np
+import json
 
-from experiments.failure_report import (OPENING_SCALES, accuracy_by_opening_scale, miss_geometry, object_names,
+import numpy as np
+import pytest
+
+from experiments.failure_report import (OPENING_SCALES, accuracy_by_opening_scale, main, miss_geometry, object_names,
                                         opening_fixable, report, wrong_by_object)
 
 POSITIVE = np.array([[320.0, 240.0, 0.0, 40.0, 20.0]], np.float32)
@@ -65,3 +68,14 @@ def test_wrong_choices_are_counted_per_test_object_from_the_minimum_budget_on(tm
     assert out["random"] == [{"object_id": 2, "object": "mug", "choices": 1, "wrong": 1, "wrong_by_scene": {"c": 1}}]
     unknown = wrong_by_object(rows, {"a": None, "b": None, "c": 2}, {}, min_budget=110)["LGPS"]
     assert [(o["object_id"], o["object"], o["wrong"]) for o in unknown] == [(None, "None", 2), (2, "2", 0)]
+
+
+def test_a_method_the_predictions_lack_is_an_error_naming_the_file(tmp_path, capsys):
+    path = tmp_path / "p.jsonl"
+    row = {"method": "LGPS", "budget": "10", "replicate": 0, "scene": "pcd0100", "x": 1.0, "y": 2.0, "theta": 0.0,
+           "width": 30.0, "height": 38.0, "score": 0.5, "correct": True}
+    path.write_text(json.dumps(row) + "\n")
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--predictions", str(path), "--methods", "LGPS,Ours-LR", "--root", str(tmp_path)])
+    assert exit_info.value.code == 2
+    assert f"--methods: ['Ours-LR'] not in {path}; it holds ['LGPS']" in capsys.readouterr().err

@@ -195,3 +195,12 @@ def test_the_cornell_sweep_refuses_an_unknown_method_before_any_work(capsys, tmp
     assert exit_info.value.code == 2
     assert "--methods: unknown ['LGPS-quadatic']; expected some of ['LGPS', 'Ours-LR', 'LGPS-quadratic', 'random']" \
         in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("budgets", ["0,ten", "0,-10", "0,,all"])
+def test_the_cornell_sweep_refuses_bad_budgets_before_any_work(budgets, tmp_path):
+    from experiments import cornell_sweep
+
+    expected = rf"--budgets '{budgets}': expected comma-separated label counts >= 0 or 'all'"
+    with pytest.raises(SystemExit, match=expected):
+        cornell_sweep.main(["--budgets", budgets, "--root", str(tmp_path / "absent")])
