@@ -29,16 +29,19 @@ def load_scenes(root: str | Path | None = None, pack: str | Path | None = None):
         return load_cornell(root or DEFAULT_CORNELL)
 
 
-def parse_budgets(text: str) -> list[int]:
-    """``--budgets "0,10,all"`` -> ``[0, 10, lgps_jax.sweep.ALL]``; stops the script on anything else."""
+def parse_budgets(values: str | list[str]) -> list[int]:
+    """``--budgets "0,10,all"`` (or its words, ``["0", "10", "all"]``) -> ``[0, 10, lgps_jax.sweep.ALL]``;
+    stops the script on anything else."""
     from lgps_jax.sweep import ALL
 
+    words = values.split(",") if isinstance(values, str) else list(values)
     try:
-        budgets = [ALL if b.strip().lower() == "all" else int(b) for b in text.split(",")]
+        budgets = [ALL if b.strip().lower() == "all" else int(b) for b in words]
     except ValueError:
         budgets = None
     if budgets is None or any(b < 0 and b != ALL for b in budgets):
-        raise SystemExit(f"--budgets {text!r}: expected comma-separated label counts >= 0 or 'all'")
+        shown, form = (values, "comma-separated ") if isinstance(values, str) else (" ".join(values), "")
+        raise SystemExit(f"--budgets {shown!r}: expected {form}label counts >= 0 or 'all'")
     return budgets
 
 

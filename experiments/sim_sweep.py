@@ -38,7 +38,7 @@ import lgps_jax.sim  # noqa: F401  (MUJOCO_GL before mujoco)  # isort: skip
 import numpy as np
 
 from experiments._common import (REPO, experiment_encoder, finish_percent_plot, load_scenes, machine_info,
-                                 scene_candidates, scene_parts, sim_camera, smallest_pool)
+                                 parse_budgets, scene_candidates, scene_parts, sim_camera, smallest_pool)
 from experiments.cornell_sweep import summarise, timed, write_predictions
 from lgps_jax import gp, label_jitter
 from lgps_jax.candidates import CandidateConfig, segment
@@ -165,6 +165,7 @@ def main(argv=None):
                     help="add a baselines_sweep.py run's methods (DIR: its results) to the results in --out")
     label_jitter.add_arguments(ap)
     args = ap.parse_args(argv)
+    explicit = parse_budgets(args.budgets) if args.budgets else None
 
     scenes = load_scenes(args.root)
     if args.add_baselines:
@@ -177,8 +178,8 @@ def main(argv=None):
     print(f"{len(scenes)} scenes, {sum(map(len, candidates))} candidates, generator mask IoU {np.mean(iou):.3f}")
     encoder, vae = experiment_encoder(args.vae, args.tiny, camera)
     smallest = smallest_pool(scenes, args.replicates, args.seed)
-    budgets = (list(range(0, min(smallest, args.max_budget) + 1, args.budget_step)) + [ALL] if args.budgets is None
-               else [ALL if b == "all" else min(int(b), smallest) for b in args.budgets])
+    budgets = (list(range(0, min(smallest, args.max_budget) + 1, args.budget_step)) + [ALL] if explicit is None
+               else [b if b == ALL else min(b, smallest) for b in explicit])
     jitter = label_jitter.from_arguments(args)
     problem, t_encode = encode_problem(encoder, scenes, candidates, budgets, args.replicates, args.seed, jitter)
     n_labels = len(problem.label_codes) // jitter.codes_per_label

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
 import warnings
 from pathlib import Path
 
@@ -197,10 +198,15 @@ def test_the_cornell_sweep_refuses_an_unknown_method_before_any_work(capsys, tmp
         in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("budgets", ["0,ten", "0,-10", "0,,all"])
-def test_the_cornell_sweep_refuses_bad_budgets_before_any_work(budgets, tmp_path):
-    from experiments import cornell_sweep
+@pytest.mark.parametrize("script, budgets, expected", [
+    ("cornell_sweep", ["0,ten"], "'0,ten': expected comma-separated label counts"),
+    ("cornell_sweep", ["0,-10"], "'0,-10': expected comma-separated label counts"),
+    ("cornell_sweep", ["0,,all"], "'0,,all': expected comma-separated label counts"),
+    ("sim_sweep", ["0", "-4", "all"], "'0 -4 all': expected label counts")])
+def test_the_sweeps_refuse_bad_budgets_before_any_work(script, budgets, expected, tmp_path):
+    import importlib
 
-    expected = rf"--budgets '{budgets}': expected comma-separated label counts >= 0 or 'all'"
-    with pytest.raises(SystemExit, match=expected):
-        cornell_sweep.main(["--budgets", budgets, "--root", str(tmp_path / "absent")])
+    main = importlib.import_module(f"experiments.{script}").main
+    expected = f"--budgets {expected} >= 0 or 'all'"
+    with pytest.raises(SystemExit, match=re.escape(expected)):
+        main(["--budgets", *budgets, "--root", str(tmp_path / "absent")])
