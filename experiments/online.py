@@ -121,7 +121,8 @@ def main(argv=None) -> dict:
                     default=online.OnlineConfig.gp.hyperparameters,
                     help="kernel hyperparameters of the online sessions' GP (the offline sweep's: gp.GPConfig's default)")
     ap.add_argument("--expert-positive", choices=field_choices(online.OnlineConfig, "expert_positive"),
-                    default=online.OnlineConfig.expert_positive, help="a correction's positive: a right candidate of the scene, or one of its positive rectangles")
+                    default=online.OnlineConfig.expert_positive,
+                    help="a correction's positive: a right candidate of the scene, or one of its positive rectangles")
     ap.add_argument("--stream-selection", choices=gp.SELECTION_RULES, default=online.OnlineConfig.stream_selection,
                     help="rule for the grasp executed on a stream scene (test scores use --selection)")
     ap.add_argument("--seed", type=int, default=0)

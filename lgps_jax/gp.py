@@ -37,6 +37,7 @@ import jax.numpy as jnp
 import jax.scipy as jsp
 import optax
 from gpjax.kernels.computations import DenseKernelComputation
+from gpjax.linalg import stabilised_cholesky
 from gpjax.parameters import val
 
 from lgps_jax.choices import check_choices
@@ -70,8 +71,8 @@ class GPConfig:
         ``"gpjax"``, the family's own predictive (a triangular solve of the wide cross-covariance
         L^-1 K_zx), or ``"quadratic"``, :func:`quadratic_moments` (the same moments without that
         solve; the ELBO agrees to float32 rounding; the Cornell sweep's fits run 1.3x faster
-        vmapped and 1.5x looped on the 2-core CPU, ``experiments/RESULTS.md``, label-budget sweep). Every committed result uses ``"gpjax"``;
-        scoring candidates (:func:`predict`) always does.
+        vmapped and 1.5x looped on the 2-core CPU, ``experiments/RESULTS.md``, label-budget sweep).
+        Every committed result uses ``"gpjax"``; scoring candidates (:func:`predict`) always does.
       num_inducing: M; budgets up to M are exact (inducing = training points).
       steps, learning_rate: Adam iterations and step size of the ELBO fit.
       lengthscale: initial lengthscale, as a multiple of the labels' mean pairwise distance.
@@ -219,8 +220,7 @@ def quadratic_moments(q, codes) -> tuple[jax.Array, jax.Array]:
     kernel, jitter = q.model.prior.kernel, q.model.prior.jitter
     z = val(q.inducing_inputs)
     eye = jnp.eye(z.shape[0], dtype=z.dtype)
-    l_inv = jsp.linalg.solve_triangular(jnp.linalg.cholesky(kernel.gram(z).as_matrix() + jitter * eye), eye,
-                                        lower=True)
+    l_inv = jsp.linalg.solve_triangular(stabilised_cholesky(kernel.gram(z).as_matrix(), jitter), eye, lower=True)
     root_t = val(q.variational_root_covariance).T @ l_inv
     c = root_t.T @ root_t - l_inv.T @ l_inv
     kzx = kernel.cross_covariance(z, codes)
