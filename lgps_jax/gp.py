@@ -71,7 +71,8 @@ class GPConfig:
         ``"gpjax"``, the family's own predictive (a triangular solve of the wide cross-covariance
         L^-1 K_zx), or ``"quadratic"``, :func:`quadratic_moments` (the same moments without that
         solve; the ELBO agrees to float32 rounding; the Cornell sweep's fits run 1.3x faster
-        vmapped and 1.5x looped on the 2-core CPU, ``experiments/RESULTS.md``, label-budget sweep).
+        vmapped and 1.5x looped on the 2-core CPU, and 1.7x faster vmapped on an H100,
+        ``experiments/RESULTS.md``, label-budget sweep).
         Every committed result uses ``"gpjax"``; scoring candidates (:func:`predict`) always does.
       num_inducing: M; budgets up to M are exact (inducing = training points).
       steps, learning_rate: Adam iterations and step size of the ELBO fit.
@@ -217,16 +218,20 @@ def quadratic_moments(q, codes) -> tuple[jax.Array, jax.Array]:
     backward, where gpjax's form makes six operations of that size, its wide solve among them, the
     piece that batches worst on a GPU (``experiments/bench_batching.py``).
     """
+    # Every product in full float32: C's two terms are O(1 / jitter) and cancel to O(1), which the
+    # TF32 products that GPUs use for float32 by default (10-bit mantissa) cannot resolve (on an
+    # H100 the Cornell sweep lost 12 points with all labels; CPUs compute float32 either way).
+    mm = partial(jnp.matmul, precision=jax.lax.Precision.HIGHEST)
     kernel, jitter = q.model.prior.kernel, q.model.prior.jitter
     z = val(q.inducing_inputs)
     eye = jnp.eye(z.shape[0], dtype=z.dtype)
     l_inv = jsp.linalg.solve_triangular(stabilised_cholesky(kernel.gram(z).as_matrix(), jitter), eye, lower=True)
-    root_t = val(q.variational_root_covariance).T @ l_inv
-    c = root_t.T @ root_t - l_inv.T @ l_inv
+    root_t = mm(val(q.variational_root_covariance).T, l_inv)
+    c = mm(root_t.T, root_t) - mm(l_inv.T, l_inv)
     kzx = kernel.cross_covariance(z, codes)
-    mean = kzx.T @ (l_inv.T @ val(q.variational_mean)[:, 0])
-    # C's two terms cancel to O(1) from O(1 / jitter): float32 rounding may dip below zero.
-    variance = jnp.maximum(jax.vmap(lambda x: kernel(x, x))(codes) + jnp.sum(kzx * (c @ kzx), axis=0), 0.0)
+    mean = mm(kzx.T, mm(l_inv.T, val(q.variational_mean)[:, 0]))
+    # float32 rounding of the cancellation may still dip below zero.
+    variance = jnp.maximum(jax.vmap(lambda x: kernel(x, x))(codes) + jnp.sum(kzx * mm(c, kzx), axis=0), 0.0)
     return mean, variance + jitter
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 
 import jax
+import jax.extend
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -82,6 +83,27 @@ def test_quadratic_moments_equal_gpjax_s_predictive(n_labels, num_inducing):
     quadratic = gp.GPConfig(num_inducing=num_inducing, elbo_predictive="quadratic")
     assert float(gp.negative_elbo(model.q, x, y, mask, quadratic)) == pytest.approx(
         float(gp.negative_elbo(model.q, x, y, mask)), rel=1e-4)
+
+
+def _dot_precisions(jaxpr) -> list:
+    """The precision of every matrix product in a jaxpr, its nested calls' included."""
+    found = [eqn.params["precision"] for eqn in jaxpr.eqns if eqn.primitive.name == "dot_general"]
+    for sub in jax.extend.core.subjaxprs(jaxpr):
+        found += _dot_precisions(sub)
+    return found
+
+
+def test_quadratic_moments_ask_for_full_float32_products_forward_and_backward():
+    # A GPU computes float32 products in TF32 unless asked otherwise, and C's O(1 / jitter) terms
+    # cancel (on an H100 the Cornell sweep scored 74.4 % with all labels, against 86.4 %).
+    x, y = _toy()
+    model = gp.fit(x, y, jnp.ones(30, bool), jax.random.key(1), CONFIG)
+    highest = (jax.lax.Precision.HIGHEST, jax.lax.Precision.HIGHEST)
+    forward = jax.make_jaxpr(gp.quadratic_moments)(model.q, x)
+    backward = jax.make_jaxpr(jax.grad(lambda q: jnp.sum(gp.quadratic_moments(q, x)[1])))(model.q)
+    for jaxpr in (forward, backward):
+        precisions = _dot_precisions(jaxpr.jaxpr)
+        assert len(precisions) >= 5 and all(p == highest for p in precisions), precisions
 
 
 @pytest.mark.parametrize("kernel", field_choices(gp.GPConfig, "kernel"))

@@ -163,3 +163,25 @@ def test_the_elbo_predictive_comparison_quotes_its_sweep():
             f"{looped}") in results
     assert f"({q['speedup']:.2f}x and {g['speedup']:.2f}x)" in results  # loop / vmapped of each
     assert f"runs the CPU sweep {faster} and {looped}" in " ".join(DOCUMENTS["README.md"].split())
+
+
+def test_the_elbo_predictive_gpu_comparison_quotes_its_h100_run():
+    h100 = RESULTS / "elbo_predictive" / "h100"
+    meta = json.loads((h100 / "elbo_predictive_gpu_sweep.json").read_text())["_meta"]
+    assert "H100" in meta["machine"]["devices"][0]
+    q, g = meta["timings"]["LGPS-quadratic"], meta["timings"]["LGPS"]
+    assert not q["includes_compile"] and not g["includes_compile"]
+    results = " ".join(DOCUMENTS["experiments/RESULTS.md"].split())
+    assert (f"takes {q['sweep_seconds']:.2f} s vmapped and {q['loop_seconds']:.2f} s looped with the quadratic form "
+            f"({q['speedup']:.1f}x), against {g['sweep_seconds']:.2f} s and {g['loop_seconds']:.2f} s with gpjax's "
+            f"({g['speedup']:.1f}x): the vmapped call {g['sweep_seconds'] / q['sweep_seconds']:.1f}x faster") in results
+    paired = json.loads((h100 / "paired.json").read_text())["methods"]["LGPS"]
+    assert f"gets none right that gpjax's gets wrong and {paired['lost']} the other way round" in results
+    assert paired["gained"] == 0
+    fits = {e: json.loads((h100 / f"batching_gpu{s}.json").read_text())["fits"] for e, s in
+            (("gpjax", ""), ("quadratic", "_quadratic"))}
+    assert (f"batch {fits['quadratic']['gain']:.1f}x instead of {fits['gpjax']['gain']:.1f}x (a step of all 40 in "
+            f"{fits['quadratic']['vmapped_step_ms']:.2f} ms against {fits['gpjax']['vmapped_step_ms']:.2f} ms") in results
+    readme = " ".join(DOCUMENTS["README.md"].split())
+    assert (f"on the H100 it makes the vmapped call {g['sweep_seconds'] / q['sweep_seconds']:.1f}x faster and the "
+            f"ratio {q['speedup']:.1f}x, against {g['speedup']:.1f}x") in readme
