@@ -185,3 +185,4 @@ def test_the_elbo_predictive_gpu_comparison_quotes_its_h100_run():
     readme = " ".join(DOCUMENTS["README.md"].split())
     assert (f"on the H100 it makes the vmapped call {g['sweep_seconds'] / q['sweep_seconds']:.1f}x faster and the "
             f"ratio {q['speedup']:.1f}x, against {g['speedup']:.1f}x") in readme
+    assert f"; {q['speedup']:.1f}x H100 with the opt-in quadratic predictive |" in readme  # README at a glance
