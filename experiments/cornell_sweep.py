@@ -73,6 +73,16 @@ def timed(fn, *args):
     return out, time.perf_counter() - t0
 
 
+def loop_agreement(swept, looped) -> dict:
+    """How far the loop's choices are the vmapped call's: batched and single products round
+    differently (on a GPU more than on a CPU), and 100 Adam steps may carry that to another grasp."""
+    same = np.all(np.abs(looped.grasps[..., :3] - swept.grasps[..., :3]) < 1e-3, axis=-1)
+    return {"loop_same_grasp": int(same.sum()), "choices": int(same.size),
+            "loop_right_sweep_wrong": int((looped.correct & ~swept.correct).sum()),
+            "sweep_right_loop_wrong": int((swept.correct & ~looped.correct).sum()),
+            "loop_mean": float(looped.correct.mean() * 100)}
+
+
 def budget_key(problem, b) -> str:
     return "all" if problem.budgets[b] == ALL else str(int(problem.budgets[b]))
 
@@ -196,7 +206,8 @@ def main(argv=None, prog: str | None = None):
             if args.steady:
                 loop, loop_seconds = timed(run_loop, method, problem, args.seed)
             timings[name].update(loop_seconds=loop_seconds, speedup=loop_seconds / seconds,
-                                 loop_matches_sweep=bool((loop.correct == result.correct).mean() > 0.99))
+                                 loop_matches_sweep=bool((loop.correct == result.correct).mean() > 0.99),
+                                 **loop_agreement(result, loop))
         summary[name], results[name] = summarise(problem, result), result
         row = {k: round(v["mean"], 1) for k, v in summary[name].items()}
         print(f"{name:8s} {row}  sweep {seconds:.2f}s" + (f", loop {timings[name]['loop_seconds']:.2f}s "

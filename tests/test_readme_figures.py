@@ -180,9 +180,28 @@ def test_the_elbo_predictive_gpu_comparison_quotes_its_h100_run():
     assert paired["gained"] == 0
     fits = {e: json.loads((h100 / f"batching_gpu{s}.json").read_text())["fits"] for e, s in
             (("gpjax", ""), ("quadratic", "_quadratic"))}
-    assert (f"batch {fits['quadratic']['gain']:.1f}x instead of {fits['gpjax']['gain']:.1f}x (a step of all 40 in "
-            f"{fits['quadratic']['vmapped_step_ms']:.2f} ms against {fits['gpjax']['vmapped_step_ms']:.2f} ms") in results
+    q_fits, g_fits = fits["quadratic"], fits["gpjax"]
+    assert (f"batch {q_fits['gain']:.1f}x instead of {g_fits['gain']:.1f}x (a step of all 40 in "
+            f"{q_fits['vmapped_step_ms']:.2f} ms against {g_fits['vmapped_step_ms']:.2f} ms") in results
     readme = " ".join(DOCUMENTS["README.md"].split())
     assert (f"on the H100 it makes the vmapped call {g['sweep_seconds'] / q['sweep_seconds']:.1f}x faster and the "
             f"ratio {q['speedup']:.1f}x, against {g['speedup']:.1f}x") in readme
     assert f"; {q['speedup']:.1f}x H100 with the opt-in quadratic predictive |" in readme  # README at a glance
+
+
+def test_the_every_budget_gpu_timings_are_quoted():
+    folder = RESULTS / "elbo_predictive" / "h100_every_budget"
+    timings = {m: json.loads((folder / f"full_{m}_gpu_sweep.json").read_text())["_meta"]["timings"][m]
+               for m in ("LGPS", "LGPS-quadratic")}
+    g, q = timings["LGPS"], timings["LGPS-quadratic"]
+    assert g["fits"] == q["fits"] == 290 and not g["includes_compile"] and not q["includes_compile"]
+    results = " ".join(DOCUMENTS["experiments/RESULTS.md"].split())
+    assert (f"LGPS takes {g['sweep_seconds']:.2f} s vmapped against {g['loop_seconds']:.2f} s looped "
+            f"({g['speedup']:.1f}x) and LGPS-quadratic {q['sweep_seconds']:.2f} s against {q['loop_seconds']:.2f} s "
+            f"({q['speedup']:.1f}x)") in results
+    assert (f"picks the same grasp in {g['loop_same_grasp']:,} (gpjax's form) and {q['loop_same_grasp']:,} "
+            f"(quadratic)") in results
+    differ = [t["loop_right_sweep_wrong"] + t["sweep_right_loop_wrong"] for t in (g, q)]
+    assert f"correctness in {differ[0]} and {differ[1]} choices" in results
+    readme = " ".join(DOCUMENTS["README.md"].split())
+    assert f"ratio is {g['speedup']:.1f}x with gpjax's form and {q['speedup']:.1f}x with the quadratic one" in readme

@@ -16,8 +16,9 @@ from lgps_jax.data import label_pool, load_cornell
 from lgps_jax.label_jitter import LabelJitter, jitter_grasps
 from lgps_jax.metrics import rectangle_match
 from lgps_jax.online import OnlineConfig
-from lgps_jax.sweep import (ALL, build_problem, candidate_correct, lgps_method, load_problem, logreg_method,
-                            random_method, run_loop, run_scores, run_sweep, save_problem, with_label_copies)
+from lgps_jax.sweep import (ALL, SweepResult, build_problem, candidate_correct, lgps_method, load_problem,
+                            logreg_method, random_method, run_loop, run_scores, run_sweep, save_problem,
+                            with_label_copies)
 
 CONFIG = gp.GPConfig(num_inducing=16, steps=40)
 
@@ -80,6 +81,22 @@ def test_vmapped_sweep_equals_python_loop(problem, make):
     # Batched and single matrix products sum in other orders: after 100 Adam steps the openings
     # (pixels) agree to float32 noise, ~1e-3 relative.
     np.testing.assert_allclose(swept.grasps, looped.grasps, rtol=1e-3, atol=1e-3)
+
+
+def test_the_sweep_records_where_its_loop_chose_otherwise():
+    from experiments.cornell_sweep import loop_agreement
+
+    grasps = np.zeros((2, 1, 3, 5), np.float32)
+    correct = np.array([[[True, False, True]], [[False, False, True]]])
+    other = grasps.copy()
+    other[0, 0, 1, 2] = 0.5  # another angle: another grasp, right where the sweep's was wrong
+    other[1, 0, 2, 0] = 1e-4  # rounding of the same grasp
+    loop_correct = correct.copy()
+    loop_correct[0, 0, 1] = True
+    found = loop_agreement(SweepResult(correct, grasps, np.zeros(correct.shape)),
+                           SweepResult(loop_correct, other, np.zeros(correct.shape)))
+    assert found == {"loop_same_grasp": 5, "choices": 6, "loop_right_sweep_wrong": 1, "sweep_right_loop_wrong": 0,
+                     "loop_mean": pytest.approx(400 / 6)}
 
 
 def test_results_rescore_and_learn(problem):
