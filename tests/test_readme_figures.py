@@ -152,6 +152,15 @@ def test_the_beta_comparison_quotes_its_sweeps(name):
     assert quoted in text, f"RESULTS.md does not quote {name}: {quoted}"
 
 
+@pytest.mark.parametrize("lengthscale", ["0.25", "0.5", "2.0"])
+def test_the_lengthscale_comparison_quotes_its_sweeps(lengthscale):
+    run = json.loads((RESULTS / "lengthscale" / f"ls{lengthscale}_sweep.json").read_text())
+    assert run["_meta"]["gp_config"]["lengthscale"] == float(lengthscale)
+    means = [run["LGPS"][b]["mean"] for b in ("10", "20", "40", "80", "160", "320", "all")]
+    quoted = f"{lengthscale} gives " + " / ".join(f"{m:.1f}" for m in means) + f" % ({sum(means) / 7:.1f} %)"
+    assert quoted in " ".join(DOCUMENTS["experiments/RESULTS.md"].split()), quoted
+
+
 def test_the_elbo_predictive_comparison_quotes_its_sweep():
     timings = json.loads((RESULTS / "elbo_predictive" / "elbo_predictive_sweep.json").read_text())["_meta"]["timings"]
     q, g = timings["LGPS-quadratic"], timings["LGPS"]
