@@ -152,12 +152,15 @@ def test_the_beta_comparison_quotes_its_sweeps(name):
     assert quoted in text, f"RESULTS.md does not quote {name}: {quoted}"
 
 
-@pytest.mark.parametrize("lengthscale", ["0.25", "0.5", "2.0"])
-def test_the_lengthscale_comparison_quotes_its_sweeps(lengthscale):
-    run = json.loads((RESULTS / "lengthscale" / f"ls{lengthscale}_sweep.json").read_text())
-    assert run["_meta"]["gp_config"]["lengthscale"] == float(lengthscale)
+@pytest.mark.parametrize("name, field, value, lead", [
+    ("ls0.25", "lengthscale", 0.25, "0.25 gives"), ("ls0.5", "lengthscale", 0.5, "0.5 gives"),
+    ("ls2.0", "lengthscale", 2.0, "2.0 gives"), ("ard", "hyperparameters", "ard", "(`--hyperparameters ard`) give"),
+    ("ind64", "num_inducing", 64, "(`--inducing 64`)")])
+def test_the_gp_ablations_quote_their_sweeps(name, field, value, lead):
+    run = json.loads((RESULTS / "gp_ablations" / f"{name}_sweep.json").read_text())
+    assert run["_meta"]["gp_config"][field] == value
     means = [run["LGPS"][b]["mean"] for b in ("10", "20", "40", "80", "160", "320", "all")]
-    quoted = f"{lengthscale} gives " + " / ".join(f"{m:.1f}" for m in means) + f" % ({sum(means) / 7:.1f} %)"
+    quoted = f"{lead} " + " / ".join(f"{m:.1f}" for m in means) + f" % ({sum(means) / 7:.1f} %)"
     assert quoted in " ".join(DOCUMENTS["experiments/RESULTS.md"].split()), quoted
 
 
