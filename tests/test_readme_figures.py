@@ -155,7 +155,7 @@ def test_the_beta_comparison_quotes_its_sweeps(name):
 @pytest.mark.parametrize("name, field, value, lead", [
     ("ls0.25", "lengthscale", 0.25, "0.25 gives"), ("ls0.5", "lengthscale", 0.5, "0.5 gives"),
     ("ls2.0", "lengthscale", 2.0, "2.0 gives"), ("ard", "hyperparameters", "ard", "(`--hyperparameters ard`) give"),
-    ("ind64", "num_inducing", 64, "(`--inducing 64`)")])
+    ("ind64", "num_inducing", 64, "(`--inducing 64`)"), ("steps50", "steps", 50, "(`--gp-steps 50`)")])
 def test_the_gp_ablations_quote_their_sweeps(name, field, value, lead):
     run = json.loads((RESULTS / "gp_ablations" / f"{name}_sweep.json").read_text())
     assert run["_meta"]["gp_config"][field] == value
