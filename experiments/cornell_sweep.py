@@ -205,9 +205,10 @@ def main(argv=None, prog: str | None = None):
             loop, loop_seconds = timed(run_loop, method, problem, args.seed)
             if args.steady:
                 loop, loop_seconds = timed(run_loop, method, problem, args.seed)
+            agreement = loop_agreement(result, loop)
+            discordant = agreement["loop_right_sweep_wrong"] + agreement["sweep_right_loop_wrong"]
             timings[name].update(loop_seconds=loop_seconds, speedup=loop_seconds / seconds,
-                                 loop_matches_sweep=bool((loop.correct == result.correct).mean() > 0.99),
-                                 **loop_agreement(result, loop))
+                                 loop_matches_sweep=discordant < 0.01 * agreement["choices"], **agreement)
         summary[name], results[name] = summarise(problem, result), result
         row = {k: round(v["mean"], 1) for k, v in summary[name].items()}
         print(f"{name:8s} {row}  sweep {seconds:.2f}s" + (f", loop {timings[name]['loop_seconds']:.2f}s "
