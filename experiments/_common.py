@@ -143,7 +143,7 @@ def scene_candidates(scenes, cache: str | Path | None = None, root: str | Path |
     return out
 
 
-PREDICTION_FIELDS = ("method", "budget", "replicate", "scene", "correct")
+PREDICTION_FIELDS = ("method", "budget", "replicate", "scene", "x", "y", "theta", "correct")
 
 
 def read_prediction_rows(path: str | Path) -> list[dict]:

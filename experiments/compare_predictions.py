@@ -7,9 +7,11 @@ Two sweeps on the same problem (same splits, label draws and fit keys) differ on
 between them acts, so per-budget means hide most of the signal in replicate noise while the pairs
 do not: each (method, budget, replicate, test scene) is one trial, "gained" where B is right and A
 wrong, "lost" the other way round, and an exact two-sided sign test (binomial, p = 1/2) on the
-discordant pairs says how likely that split is by chance. Prints one line per method and writes
-``--out`` (JSON: per method the totals and the per-budget counts). ``--b-methods`` pairs each of
-A's methods with another of B's, e.g. two variants that one sweep ran side by side.
+discordant pairs says how likely that split is by chance. It also counts the trials where both
+chose the same grasp (the same candidate: x, y and theta equal), which two runs of one computation
+on two machines should share. Prints one line per method and writes ``--out`` (JSON: per method the
+totals and the per-budget counts). ``--b-methods`` pairs each of A's methods with another of B's,
+e.g. two variants that one sweep ran side by side.
 """
 
 from __future__ import annotations
@@ -18,19 +20,29 @@ import argparse
 import json
 from collections import defaultdict
 from pathlib import Path
+from typing import NamedTuple
 
 from experiments._common import read_prediction_rows, sign_test_p
 
 
-def read_predictions(path: Path) -> dict[tuple, bool]:
-    """``{(method, budget, replicate, scene): correct}`` of a ``*_predictions.jsonl`` (or ``.gz``) file."""
-    return {(r["method"], str(r["budget"]), int(r["replicate"]), r["scene"]): bool(r["correct"])
+class Choice(NamedTuple):
+    """One test-scene choice of a sweep: whether it was right, and the grasp ``(x, y, theta)`` chosen."""
+
+    correct: bool
+    grasp: tuple[float, float, float]
+
+
+def read_predictions(path: Path) -> dict[tuple, Choice]:
+    """``{(method, budget, replicate, scene): Choice}`` of a ``*_predictions.jsonl`` (or ``.gz``) file."""
+    return {(r["method"], str(r["budget"]), int(r["replicate"]), r["scene"]):
+            Choice(bool(r["correct"]), (float(r["x"]), float(r["y"]), float(r["theta"])))
             for r in read_prediction_rows(path)}
 
 
-def paired_counts(a: dict[tuple, bool], b: dict[tuple, bool], methods: list[str],
+def paired_counts(a: dict[tuple, Choice], b: dict[tuple, Choice], methods: list[str],
                   b_methods: list[str] | None = None) -> dict:
-    """Per method: trials, gained (b right, a wrong), lost, the sign test's p, and the same per budget.
+    """Per method: trials, gained (b right, a wrong), lost, the sign test's p, the trials where both
+    chose the same grasp, and the same per budget.
 
     ``b_methods`` (default ``methods``) names, for each of A's methods, the method of B it pairs with.
     Raises ``ValueError`` when the two runs do not hold the same trials of a method.
@@ -45,17 +57,17 @@ def paired_counts(a: dict[tuple, bool], b: dict[tuple, bool], methods: list[str]
         if not keys_a or keys_a != keys_b:
             raise ValueError(f"method {method}: {len(keys_a)} trials in A and {len(keys_b)} in B, "
                              f"{len(keys_a ^ keys_b)} in one only; expected the same sweep run twice")
-        per_budget = defaultdict(lambda: {"gained": 0, "lost": 0, "trials": 0})
+        per_budget = defaultdict(lambda: {"gained": 0, "lost": 0, "same_grasp": 0, "trials": 0})
         for key in sorted(keys_a):
             cell = per_budget[key[1]]
-            right_b = b[(b_method,) + key[1:]]
+            choice_a, choice_b = a[key], b[(b_method,) + key[1:]]
             cell["trials"] += 1
-            cell["gained"] += right_b and not a[key]
-            cell["lost"] += a[key] and not right_b
-        gained = sum(c["gained"] for c in per_budget.values())
-        lost = sum(c["lost"] for c in per_budget.values())
+            cell["gained"] += choice_b.correct and not choice_a.correct
+            cell["lost"] += choice_a.correct and not choice_b.correct
+            cell["same_grasp"] += choice_a.grasp == choice_b.grasp
+        gained, lost, same = (sum(c[k] for c in per_budget.values()) for k in ("gained", "lost", "same_grasp"))
         result[method] = {"trials": len(keys_a), "gained": gained, "lost": lost, "sign_test_p": sign_test_p(gained, lost),
-                          "per_budget": dict(per_budget)}
+                          "same_grasp": same, "per_budget": dict(per_budget)}
     return result
 
 
@@ -70,8 +82,8 @@ def main(argv=None) -> None:
     counts = paired_counts(read_predictions(args.a), read_predictions(args.b), args.methods.split(","),
                            args.b_methods.split(",") if args.b_methods else None)
     for method, c in counts.items():
-        print(f"{method}: {c['trials']} paired choices, B right where A wrong {c['gained']}, "
-              f"A right where B wrong {c['lost']}, sign test p = {c['sign_test_p']:.2g}")
+        print(f"{method}: {c['trials']} paired choices, the same grasp in {c['same_grasp']}, B right where A "
+              f"wrong {c['gained']}, A right where B wrong {c['lost']}, sign test p = {c['sign_test_p']:.2g}")
     if args.out:
         args.out.write_text(json.dumps({"a": str(args.a), "b": str(args.b), "methods": counts}, indent=1))
 
