@@ -20,6 +20,9 @@ of budgets x replicates in one call:
 Opening regressor: a GP regression on the positive labels' log openings (prior mean = their mean, or
 a configured default without positives), sharing the classifier's learned kernel, solved in closed
 form with the same masking (subset of regressors on M of the positives: exact up to M of them).
+
+Every matrix product of both runs at full float32 on every backend (:func:`_float32_products`), so
+a GPU fits and scores as a CPU does.
 """
 
 from __future__ import annotations
@@ -27,7 +30,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import typing
-from functools import partial
+from functools import partial, wraps
 from typing import Literal
 
 import equinox as eqx
@@ -46,6 +49,24 @@ from lgps_jax.kernels import MatmulDistances
 # Inducing slots without a label sit this far from the origin (latent codes are O(1)): the ARD
 # kernel between them and any code underflows to exactly 0 for every lengthscale below ~100.
 _FAR = 1e4
+
+
+def _float32_products(fn):
+    """``fn`` traced with every matrix product at full float32, its gradient's and gpjax's included.
+
+    GPUs multiply float32 matrices in TF32 (a 10-bit mantissa) unless asked otherwise, and a GP's
+    variances are small differences of O(1) terms: the quadratic moments' C, O(1 / jitter) terms
+    that cancel to O(1), lost 12 points of the Cornell sweep on an H100 in TF32. gpjax's own code
+    takes no precision argument, so the whole trace asks for it. A CPU multiplies float32 in full
+    either way: its results are the same bit for bit.
+    """
+
+    @wraps(fn)
+    def traced(*args, **kwargs):
+        with jax.default_matmul_precision("highest"):
+            return fn(*args, **kwargs)
+
+    return traced
 
 
 Selection = Literal["lcb", "probability"]
@@ -71,7 +92,7 @@ class GPConfig:
         ``"gpjax"``, the family's own predictive (a triangular solve of the wide cross-covariance
         L^-1 K_zx), or ``"quadratic"``, :func:`quadratic_moments` (the same moments without that
         solve; the ELBO agrees to float32 rounding; the Cornell sweep's fits run 1.3x faster
-        vmapped and 1.5x looped on the 2-core CPU, and 1.7x faster vmapped on an H100,
+        vmapped and 1.5x looped on the 2-core CPU, and 1.9x faster vmapped on an H100,
         ``experiments/RESULTS.md``, label-budget sweep).
         Every committed result uses ``"gpjax"``; scoring candidates (:func:`predict`) always does.
       num_inducing: M; budgets up to M are exact (inducing = training points).
@@ -138,6 +159,7 @@ def _kernel(config: GPConfig, lengthscale: jax.Array, variance: jax.Array, n_dim
     return cls(lengthscale=lengthscale, variance=variance, n_dims=n_dims, compute_engine=engine)
 
 
+@_float32_products
 def mean_pair_distance(codes, labels_mask, rows_per_block: int = 64):
     """Mean Euclidean distance over the pairs of distinct masked-in rows of ``codes (N, D)``;
     ``sqrt(2 D)`` without a pair.
@@ -151,7 +173,7 @@ def mean_pair_distance(codes, labels_mask, rows_per_block: int = 64):
 
     def row_sum(row):  # sum over j != i of m_j |x_i - x_j|
         i, x, x_sq = row
-        gram = jnp.matmul(codes, x, precision=jax.lax.Precision.HIGHEST)  # not TF32: see lgps_jax.kernels
+        gram = codes @ x
         dist = jnp.sqrt(jnp.maximum(x_sq + sq - 2.0 * gram, 0.0) + 1e-12)
         return jnp.sum(jnp.where(jnp.arange(n) == i, 0.0, m * dist))
 
@@ -207,6 +229,7 @@ def frozen_kernel_gradients(grads, config: GPConfig):
     return eqx.tree_at(lambda q: q.model.prior.kernel, grads, replace_fn=lambda k: jax.tree.map(jnp.zeros_like, k))
 
 
+@_float32_products
 def quadratic_moments(q, codes) -> tuple[jax.Array, jax.Array]:
     """The marginal mean and variance ``(N,)`` each of a whitened family at ``codes (N, D)``, with
     no solve against the wide cross-covariance ``K_zx (M, N)``.
@@ -218,23 +241,21 @@ def quadratic_moments(q, codes) -> tuple[jax.Array, jax.Array]:
     backward, where gpjax's form makes six operations of that size, its wide solve among them, the
     piece that batches worst on a GPU (``experiments/bench_batching.py``).
     """
-    # Every product in full float32: C's two terms are O(1 / jitter) and cancel to O(1), which the
-    # TF32 products that GPUs use for float32 by default (10-bit mantissa) cannot resolve (on an
-    # H100 the Cornell sweep lost 12 points with all labels; CPUs compute float32 either way).
-    mm = partial(jnp.matmul, precision=jax.lax.Precision.HIGHEST)
     kernel, jitter = q.model.prior.kernel, q.model.prior.jitter
     z = val(q.inducing_inputs)
     eye = jnp.eye(z.shape[0], dtype=z.dtype)
     l_inv = jsp.linalg.solve_triangular(stabilised_cholesky(kernel.gram(z).as_matrix(), jitter), eye, lower=True)
-    root_t = mm(val(q.variational_root_covariance).T, l_inv)
-    c = mm(root_t.T, root_t) - mm(l_inv.T, l_inv)
+    root_t = val(q.variational_root_covariance).T @ l_inv
+    # Two O(1 / jitter) terms that cancel to O(1): hence _float32_products.
+    c = root_t.T @ root_t - l_inv.T @ l_inv
     kzx = kernel.cross_covariance(z, codes)
-    mean = mm(kzx.T, mm(l_inv.T, val(q.variational_mean)[:, 0]))
+    mean = kzx.T @ (l_inv.T @ val(q.variational_mean)[:, 0])
     # float32 rounding of the cancellation may still dip below zero.
-    variance = jnp.maximum(jax.vmap(lambda x: kernel(x, x))(codes) + jnp.sum(kzx * mm(c, kzx), axis=0), 0.0)
+    variance = jnp.maximum(jax.vmap(lambda x: kernel(x, x))(codes) + jnp.sum(kzx * (c @ kzx), axis=0), 0.0)
     return mean, variance + jitter
 
 
+@_float32_products
 def negative_elbo(q, codes, labels, labels_mask, config: GPConfig = GPConfig()):
     """-ELBO of the classifier on padded labels: codes (N, D), labels (N,) in {0, 1}, mask (N,);
     the marginals computed as ``config.elbo_predictive`` says."""
@@ -289,6 +310,7 @@ def fit(codes, labels, labels_mask, key, config: GPConfig = GPConfig()) -> Prefe
 
 
 @partial(jax.jit, static_argnames="config")
+@_float32_products
 def fit_opening(codes, openings, positive_mask, kernel, config: GPConfig = GPConfig()) -> OpeningGP:
     """GP regression of the log openings ``(N,)`` of the masked-in positives on their codes ``(N, D)``.
 
@@ -335,6 +357,7 @@ def fit_opening(codes, openings, positive_mask, kernel, config: GPConfig = GPCon
 
 
 @jax.jit
+@_float32_products
 def predict(model: PreferenceGP, codes: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
     """Scores new codes ``(M, D)``.
 
@@ -372,6 +395,7 @@ def add_selection_argument(parser: argparse.ArgumentParser, default: str = GPCon
 
 
 @jax.jit
+@_float32_products
 def predict_opening(model: OpeningGP, codes: jax.Array) -> jax.Array:
     """Gripper openings (M,) in pixels for codes (M, D)."""
     cross = model.kernel.cross_covariance(codes, model.codes) / val(model.kernel.variance)

@@ -93,17 +93,35 @@ def _dot_precisions(jaxpr) -> list:
     return found
 
 
-def test_quadratic_moments_ask_for_full_float32_products_forward_and_backward():
-    # A GPU computes float32 products in TF32 unless asked otherwise, and C's O(1 / jitter) terms
-    # cancel (on an H100 the Cornell sweep scored 74.4 % with all labels, against 86.4 %).
+def _gp_traces():
+    """Every public GP computation with matrix products, as ``(name, closed jaxpr)``: fits of both
+    predictives (the ELBO's gradient inside), scoring, the opening regressor, the moments' gradient."""
     x, y = _toy()
-    model = gp.fit(x, y, jnp.ones(30, bool), jax.random.key(1), CONFIG)
+    mask = jnp.ones(30, bool)
+    model = gp.fit(x, y, mask, jax.random.key(1), CONFIG)
+    kernel = model.q.model.prior.kernel
+    opening = gp.fit_opening(x, 30.0 + x[:, 1], mask, kernel, CONFIG)
+    traces = {
+        f"fit ({form})": jax.make_jaxpr(lambda c, form=form: gp.fit(
+            c, y, mask, jax.random.key(1), dataclasses.replace(CONFIG, steps=2, elbo_predictive=form)))(x)
+        for form in field_choices(gp.GPConfig, "elbo_predictive")}
+    traces["quadratic_moments"] = jax.make_jaxpr(gp.quadratic_moments)(model.q, x)
+    traces["quadratic_moments' gradient"] = jax.make_jaxpr(
+        jax.grad(lambda q: jnp.sum(gp.quadratic_moments(q, x)[1])))(model.q)
+    traces["predict"] = jax.make_jaxpr(gp.predict)(model, x)
+    traces["fit_opening"] = jax.make_jaxpr(lambda c: gp.fit_opening(c, 30.0 + c[:, 1], mask, kernel, CONFIG))(x)
+    traces["predict_opening"] = jax.make_jaxpr(gp.predict_opening)(opening, x)
+    return traces
+
+
+def test_every_gp_product_asks_for_full_float32_forward_and_backward():
+    # A GPU computes float32 products in TF32 unless asked otherwise: the quadratic moments' C,
+    # O(1 / jitter) terms that cancel, scored 74.4 % with all labels on an H100 against 86.4 %,
+    # and gpjax's predictive, scoring and the opening regressor ran partly in TF32 there.
     highest = (jax.lax.Precision.HIGHEST, jax.lax.Precision.HIGHEST)
-    forward = jax.make_jaxpr(gp.quadratic_moments)(model.q, x)
-    backward = jax.make_jaxpr(jax.grad(lambda q: jnp.sum(gp.quadratic_moments(q, x)[1])))(model.q)
-    for jaxpr in (forward, backward):
+    for name, jaxpr in _gp_traces().items():
         precisions = _dot_precisions(jaxpr.jaxpr)
-        assert len(precisions) >= 5 and all(p == highest for p in precisions), precisions
+        assert len(precisions) >= 2 and all(p == highest for p in precisions), (name, precisions)
 
 
 @pytest.mark.parametrize("kernel", field_choices(gp.GPConfig, "kernel"))

@@ -195,10 +195,6 @@ def test_the_elbo_predictive_gpu_comparison_quotes_its_h100_run():
     q_fits, g_fits = fits["quadratic"], fits["gpjax"]
     assert (f"batch {q_fits['gain']:.1f}x instead of {g_fits['gain']:.1f}x (a step of all 40 in "
             f"{q_fits['vmapped_step_ms']:.2f} ms against {g_fits['vmapped_step_ms']:.2f} ms") in results
-    readme = " ".join(DOCUMENTS["README.md"].split())
-    assert (f"on the H100 it makes the vmapped call {g['sweep_seconds'] / q['sweep_seconds']:.1f}x faster and the "
-            f"ratio {q['speedup']:.1f}x, against {g['speedup']:.1f}x") in readme
-    assert f"; {q['speedup']:.1f}x H100 with the opt-in quadratic predictive |" in readme  # README at a glance
 
 
 def test_the_every_budget_gpu_timings_are_quoted():
@@ -215,5 +211,71 @@ def test_the_every_budget_gpu_timings_are_quoted():
             f"(quadratic)") in results
     differ = [t["loop_right_sweep_wrong"] + t["sweep_right_loop_wrong"] for t in (g, q)]
     assert f"correctness in {differ[0]} and {differ[1]} choices" in results
+
+
+FLOAT32 = RESULTS / "gpu_float32"  # the H100 runs of the present code: every GP product at full float32
+
+
+def _timings(path: Path) -> dict:
+    meta = json.loads(path.read_text())["_meta"]
+    assert "H100" in meta["machine"]["devices"][0]
+    assert not any(t["includes_compile"] for t in meta["timings"].values())
+    return meta["timings"]
+
+
+def _paired(name: str) -> dict:
+    return json.loads((FLOAT32 / name).read_text())["methods"]
+
+
+def test_the_readme_quotes_the_full_float32_gpu_runs():
+    table = _timings(FLOAT32 / "table" / "table_sweep.json")
+    g, q = table["LGPS"], table["LGPS-quadratic"]
+    every = {m: _timings(FLOAT32 / "every_budget" / f"full_{m}_gpu_sweep.json")[m] for m in ("LGPS", "LGPS-quadratic")}
+    fits = json.loads((FLOAT32 / "table" / "batching_gpu.json").read_text())["fits"]
+    cpu = _paired("table/paired_cpu_gpu.json")["LGPS"]
     readme = " ".join(DOCUMENTS["README.md"].split())
-    assert f"ratio is {g['speedup']:.1f}x with gpjax's form and {q['speedup']:.1f}x with the quadratic one" in readme
+    assert f"3.4x H100; {q['speedup']:.1f}x H100 with the opt-in quadratic predictive |" in readme  # at a glance
+    assert f"{g['speedup']:.1f}x" == "3.4x"
+    assert (f"on the H100 it makes the vmapped call {g['sweep_seconds'] / q['sweep_seconds']:.1f}x faster and the "
+            f"ratio {q['speedup']:.1f}x, against {g['speedup']:.1f}x") in readme
+    assert (f"ratio is {every['LGPS']['speedup']:.1f}x with gpjax's form and "
+            f"{every['LGPS-quadratic']['speedup']:.1f}x with the quadratic one") in readme
+    assert (f"({fits['loop_step_ms']:.2f} ms on the H100), and batching 40 fits makes a step "
+            f"{fits['gain']:.1f}x faster") in readme
+    product = json.loads((FLOAT32 / "table" / "batching_gpu.json").read_text())["pieces"]["product (M, M) x (M, N)"]
+    needed = 40 * fits["loop_step_ms"] / 20  # a step of the 40 fits at 20x the loop's
+    assert (f"{product['batch_ms']:.2f} ms for 40 on the H100 at full float32, the six take "
+            f"{6 * product['batch_ms']:.1f} ms, where 20x needs the whole step of the 40 in {needed:.2f} ms") in readme
+    assert (f"{g['sweep_seconds']:.2f} s against {g['loop_seconds']:.2f} s on the H100 ({g['speedup']:.1f}x") in readme
+    assert (f"chooses the CPU's grasp in {cpu['same_grasp']} of the 1,000 LGPS choices and changes the "
+            f"correctness of one") in readme and cpu["gained"] + cpu["lost"] == 1
+
+
+def test_the_full_float32_gpu_runs_are_quoted_in_the_record():
+    results = " ".join(DOCUMENTS["experiments/RESULTS.md"].split())
+    cpu, tf32 = _paired("table/paired_cpu_gpu.json")["LGPS"], _paired("table/paired_cpu_tf32gpu.json")["LGPS"]
+    assert (f"986 are the CPU's grasp and {cpu['gained'] + cpu['lost']} changes correctness ({cpu['gained']} gained, "
+            f"{cpu['lost']} lost") in results and cpu["same_grasp"] == 986
+    assert f"the run with TF32 had {tf32['same_grasp']} and {tf32['gained'] + tf32['lost']}" in results
+    every = {m: _timings(FLOAT32 / "every_budget" / f"full_{m}_gpu_sweep.json")[m] for m in ("LGPS", "LGPS-quadratic")}
+    g, q = every["LGPS"], every["LGPS-quadratic"]
+    assert (f"pick the same grasp in {g['loop_same_grasp']:,} of 7,250 choices and differ in correctness in "
+            f"{g['loop_right_sweep_wrong'] + g['sweep_right_loop_wrong']} ({g['loop_right_sweep_wrong']} / "
+            f"{g['sweep_right_loop_wrong']})") in results
+    assert (f"The quadratic form keeps its {q['loop_same_grasp']:,} and "
+            f"{q['loop_right_sweep_wrong'] + q['sweep_right_loop_wrong']}") in results
+    table = _timings(FLOAT32 / "table" / "table_sweep.json")
+    tg, tq = table["LGPS"], table["LGPS-quadratic"]
+    assert (f"the table sweep takes {tg['sweep_seconds']:.2f} s vmapped and {tg['loop_seconds']:.2f} s looped with "
+            f"gpjax's form ({tg['speedup']:.1f}x, as before) and {tq['sweep_seconds']:.2f} s and "
+            f"{tq['loop_seconds']:.2f} s with the quadratic one ({tq['speedup']:.1f}x); the every-budget sweep "
+            f"{g['sweep_seconds']:.2f} s and {g['loop_seconds']:.2f} s ({g['speedup']:.1f}x) and "
+            f"{q['sweep_seconds']:.2f} s and {q['loop_seconds']:.2f} s ({q['speedup']:.1f}x)") in results
+    fits = {s: json.loads((FLOAT32 / "table" / f"batching_gpu{s}.json").read_text())["fits"] for s in ("", "_quadratic")}
+    assert (f"batch {fits['']['gain']:.1f}x (a step of all 40 in {fits['']['vmapped_step_ms']:.2f} ms) and "
+            f"{fits['_quadratic']['gain']:.1f}x ({fits['_quadratic']['vmapped_step_ms']:.2f} ms), at "
+            f"{fits['']['loop_step_ms']:.2f} and {fits['_quadratic']['loop_step_ms']:.2f} ms per fit-step") in results
+    det, default = _paired("deterministic/paired_det1_det2.json"), _paired("deterministic/paired_default_det1.json")
+    assert all(det[m]["same_grasp"] == det[m]["trials"] == 1000 for m in ("LGPS", "LGPS-quadratic"))
+    assert (f"against the default flags {default['LGPS']['same_grasp']} (gpjax's form) and "
+            f"{default['LGPS-quadratic']['same_grasp']} (quadratic)") in results
