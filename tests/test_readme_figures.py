@@ -257,6 +257,10 @@ def test_the_full_float32_gpu_runs_are_quoted_in_the_record():
     assert (f"986 are the CPU's grasp and {cpu['gained'] + cpu['lost']} changes correctness ({cpu['gained']} gained, "
             f"{cpu['lost']} lost") in results and cpu["same_grasp"] == 986
     assert f"the run with TF32 had {tf32['same_grasp']} and {tf32['gained'] + tf32['lost']}" in results
+    change, forms = _paired("every_budget/paired_tf32_float32_LGPS.json")["LGPS"], _paired("every_budget/paired_forms.json")["LGPS"]
+    assert (f"full float32 against TF32 chooses the same grasp in {change['same_grasp']:,} of 7,250 choices and gains "
+            f"{change['gained']} and loses {change['lost']} (p = {change['sign_test_p']:.2f}") in results
+    assert f"quadratic form against gpjax's there: {forms['gained']} gained, {forms['lost']} lost (p = {forms['sign_test_p']:.2f}" in results
     every = {m: _timings(FLOAT32 / "every_budget" / f"full_{m}_gpu_sweep.json")[m] for m in ("LGPS", "LGPS-quadratic")}
     g, q = every["LGPS"], every["LGPS-quadratic"]
     assert (f"pick the same grasp in {g['loop_same_grasp']:,} of 7,250 choices and differ in correctness in "
