@@ -283,3 +283,14 @@ def test_the_full_float32_gpu_runs_are_quoted_in_the_record():
     assert all(det[m]["same_grasp"] == det[m]["trials"] == 1000 for m in ("LGPS", "LGPS-quadratic"))
     assert (f"against the default flags {default['LGPS']['same_grasp']} (gpjax's form) and "
             f"{default['LGPS-quadratic']['same_grasp']} (quadratic)") in results
+
+
+def test_the_mjx_precision_comparison_is_quoted():
+    runs = {p: json.loads((FLOAT32 / "physics" / f"bench_physics_both_{p}.json").read_text()) for p in ("default", "highest")}
+    assert all("H100" in r["machine"]["devices"][0] and r["batch"] == 256 for r in runs.values())
+    d, h = runs["default"], runs["highest"]
+    results = " ".join(DOCUMENTS["experiments/RESULTS.md"].split())
+    assert (f"takes {h['mjx']['seconds']:.2f} s against {d['mjx']['seconds']:.2f} s, agrees on the same "
+            f"{round(h['outcome_agreement'] * 256)} outcomes, and keeps the arm within "
+            f"{h['max_abs_qpos_diff_arm']:.4f} rad against {d['max_abs_qpos_diff_arm']:.4f}") in results
+    assert h["outcome_agreement"] == d["outcome_agreement"]
