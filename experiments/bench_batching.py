@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from functools import partial
 from pathlib import Path
 
 import lgps_jax  # noqa: F401  (sets XLA_FLAGS before jax starts)
@@ -80,7 +81,8 @@ def _step_pieces(config: gp.GPConfig, codes, labels, mask):
         "cross_covariance K_zx": (lambda zz, x: kernel.cross_covariance(zz, x), (z, codes)),
         "Cholesky of K_zz": (jnp.linalg.cholesky, (kzz,)),
         "triangular solve L^-1 K_zx": (lambda l, k: jsp.linalg.solve_triangular(l, k, lower=True), (lzz, kzx)),
-        "product (M, M) x (M, N)": (jnp.matmul, (lzz, kzx)),
+        # At full float32, as every product of a fit (lgps_jax.gp); a GPU's default would be TF32.
+        "product (M, M) x (M, N)": (partial(jnp.matmul, precision=jax.lax.Precision.HIGHEST), (lzz, kzx)),
         "ELBO gradient": (elbo_gradient, (flat, codes)),
     }
 

@@ -124,6 +124,16 @@ def test_every_gp_product_asks_for_full_float32_forward_and_backward():
         assert len(precisions) >= 2 and all(p == highest for p in precisions), (name, precisions)
 
 
+def test_the_batching_benchmark_times_its_pieces_at_the_fit_s_precision():
+    from experiments.bench_batching import _step_pieces
+
+    x, y = _toy()
+    highest = (jax.lax.Precision.HIGHEST, jax.lax.Precision.HIGHEST)
+    for name, (piece, args) in _step_pieces(CONFIG, x, y, jnp.ones(30, bool)).items():
+        precisions = _dot_precisions(jax.make_jaxpr(piece)(*args).jaxpr)
+        assert all(p == highest for p in precisions), (name, precisions)
+
+
 @pytest.mark.parametrize("kernel", field_choices(gp.GPConfig, "kernel"))
 def test_fits_through_the_quadratic_moments_equal_gpjax_s_fits(kernel):
     x, y = _toy()
