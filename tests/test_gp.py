@@ -16,6 +16,7 @@ from lgps_jax.choices import field_choices
 from lgps_jax.select import choose
 
 CONFIG = gp.GPConfig(num_inducing=32, steps=150)
+HIGHEST = (jax.lax.Precision.HIGHEST, jax.lax.Precision.HIGHEST)  # a dot_general's full-float32 precision
 
 
 def _toy(n=30, d=4, seed=0):
@@ -118,20 +119,18 @@ def test_every_gp_product_asks_for_full_float32_forward_and_backward():
     # A GPU computes float32 products in TF32 unless asked otherwise: the quadratic moments' C,
     # O(1 / jitter) terms that cancel, scored 74.4 % with all labels on an H100 against 86.4 %,
     # and gpjax's predictive, scoring and the opening regressor ran partly in TF32 there.
-    highest = (jax.lax.Precision.HIGHEST, jax.lax.Precision.HIGHEST)
     for name, jaxpr in _gp_traces().items():
         precisions = _dot_precisions(jaxpr.jaxpr)
-        assert len(precisions) >= 2 and all(p == highest for p in precisions), (name, precisions)
+        assert len(precisions) >= 2 and all(p == HIGHEST for p in precisions), (name, precisions)
 
 
 def test_the_batching_benchmark_times_its_pieces_at_the_fit_s_precision():
     from experiments.bench_batching import _step_pieces
 
     x, y = _toy()
-    highest = (jax.lax.Precision.HIGHEST, jax.lax.Precision.HIGHEST)
     for name, (piece, args) in _step_pieces(CONFIG, x, y, jnp.ones(30, bool)).items():
         precisions = _dot_precisions(jax.make_jaxpr(piece)(*args).jaxpr)
-        assert all(p == highest for p in precisions), (name, precisions)
+        assert all(p == HIGHEST for p in precisions), (name, precisions)
 
 
 @pytest.mark.parametrize("kernel", field_choices(gp.GPConfig, "kernel"))

@@ -234,8 +234,7 @@ def test_the_readme_quotes_the_full_float32_gpu_runs():
     fits = json.loads((FLOAT32 / "table" / "batching_gpu.json").read_text())["fits"]
     cpu = _paired("table/paired_cpu_gpu.json")["LGPS"]
     readme = " ".join(DOCUMENTS["README.md"].split())
-    assert f"3.4x H100; {q['speedup']:.1f}x H100 with the opt-in quadratic predictive |" in readme  # at a glance
-    assert f"{g['speedup']:.1f}x" == "3.4x"
+    assert f"{g['speedup']:.1f}x H100; {q['speedup']:.1f}x H100 with the opt-in quadratic predictive |" in readme  # at a glance
     assert (f"on the H100 it makes the vmapped call {g['sweep_seconds'] / q['sweep_seconds']:.1f}x faster and the "
             f"ratio {q['speedup']:.1f}x, against {g['speedup']:.1f}x") in readme
     assert (f"ratio is {every['LGPS']['speedup']:.1f}x with gpjax's form and "
