@@ -6,7 +6,9 @@ One hammer scene, ``--batch`` top-down grasps spread over all its parts (the exp
 negatives, jittered), planned once, executed on each back end from the same settled state with the
 same controls. MJX compile time is measured apart and excluded from its rate. ``--steps N`` cuts the
 plan to its first N steps (for a CPU smoke run; 0 = the whole 4.4 s plan). Prints and saves
-experiments/results/bench_physics_<backend>.json and .png, with the machine.
+bench_physics_<backend>.json and .png, with the machine, in ``--out`` (experiments/results/). On the
+GPU machine: ``python -m experiments.pack_device --physics``, then ``JOB=bench-physics`` in
+experiments/device_job.sh.
 Target on one GPU: 256 grasps in < 5 s with MJX.
 """
 
@@ -68,6 +70,7 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=0)
     parser.add_argument("--object", default="hammer_0")
     parser.add_argument("--menagerie-root", type=Path, default=None)
+    parser.add_argument("--out", type=Path, default=RESULTS, help="folder of bench_physics_<backend>.json and .png")
     args = parser.parse_args()
 
     category, variant = args.object.rsplit("_", 1)
@@ -124,8 +127,8 @@ def main() -> None:
             sb = evaluate(scene, data0.qpos, b, planner.lift_step).success
             result["outcome_agreement"] = float(np.mean(np.asarray(sa) == np.asarray(sb)))
     print(json.dumps(result, indent=1))
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    stem = RESULTS / f"bench_physics_{args.backend}"
+    args.out.mkdir(parents=True, exist_ok=True)
+    stem = args.out / f"bench_physics_{args.backend}"
     stem.with_suffix(".json").write_text(json.dumps(result, indent=1))
     names = [n for n in ("c", "mjx") if n in result]
     fig, ax = plt.subplots(figsize=(4, 3))

@@ -9,6 +9,9 @@
 #       train_vae.py flags, e.g. "--clip-norm 10000")
 #   JOB=bench-select bash experiments/device_job.sh
 #       experiments/bench_select.py's per-scene stage timings on the GPU -> bench/bench_select_gpu.{json,png}
+#   JOB=bench-physics bash experiments/device_job.sh
+#       experiments/bench_physics.py (MJX vs C MuJoCo, 256 grasps) -> bench/bench_physics_both.{json,png};
+#       .carry from `python -m experiments.pack_device --physics` (MuJoCo wheels and the Panda).
 #   JOB=baselines LIMIT=560 JOBS="GG-CNN:all GG-CNN:320" LANES=3 bash experiments/device_job.sh
 #       experiments/baselines_gpu_lanes.sh on JOBS, ending LIMIT s after this script starts -> sweep/
 #       BENCH=1 first times GR-ConvNet's step (float32 vs bf16, ...) -> bench/baselines_bench_gpu.json;
@@ -20,7 +23,7 @@
 # by the card; the steps and early stop are baselines_sweep.py's defaults (the committed sweep's protocol).
 set -u
 t0=$(date +%s)
-: "${OUT:?results folder}" "${JOB:?sim-vae, baselines or bench-select}"
+: "${OUT:?results folder}" "${JOB:?sim-vae, baselines, bench-select or bench-physics}"
 res=$(mktemp -d)
 # Whatever ends the job, what it wrote so far comes back.
 trap 'tar czf "$OUT/results.tar.gz" -C "$res" .' EXIT
@@ -64,5 +67,10 @@ print('bfloat16' if r >= 1.2 else 'float32')" "$res/bench/baselines_bench_gpu.js
     python -m experiments.bench_select --pack .carry/cornell01.npz --cache .carry/cornell_candidates.npz \
       --out "$res/bench" 2>&1 | tail -14
     echo "bench-select rc ${PIPESTATUS[0]} after $(( $(date +%s) - t0 )) s on $gpu" ;;
-  *) echo "JOB=$JOB: expected sim-vae, baselines or bench-select" >&2; exit 2 ;;
+  bench-physics)
+    python -m pip install -q --no-deps .carry/physics_wheels/*.whl || exit 3
+    mkdir -p /tmp/menagerie && tar xJf .carry/panda.tar.xz -C /tmp/menagerie || exit 3
+    MENAGERIE_ROOT=/tmp/menagerie python -m experiments.bench_physics --backend both --out "$res/bench" 2>&1 | tail -8
+    echo "bench-physics rc ${PIPESTATUS[0]} after $(( $(date +%s) - t0 )) s on $gpu" ;;
+  *) echo "JOB=$JOB: expected sim-vae, baselines, bench-select or bench-physics" >&2; exit 2 ;;
 esac
