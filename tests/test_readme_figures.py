@@ -19,6 +19,8 @@ README = (REPO / "README.md").read_text()
 RESULTS = REPO / "experiments" / "results"
 # The README's headline tables and the full record's copies of them.
 DOCUMENTS = {"README.md": README, "experiments/RESULTS.md": (REPO / "experiments" / "RESULTS.md").read_text()}
+# The same with every run of whitespace as one space: a quoted figure may break across lines.
+FLAT = {name: " ".join(text.split()) for name, text in DOCUMENTS.items()}
 
 
 def _tables(header_start: str, text: str = README) -> list[list[list[str]]]:
@@ -148,7 +150,7 @@ def test_the_headline_table_is_the_committed_results():
 def test_the_beta_comparison_quotes_its_sweeps(name):
     means = json.loads((RESULTS / "vae_beta" / name).read_text())["LGPS"]
     quoted = " / ".join(f"{means[b]['mean']:.1f}" for b in ("10", "20", "40", "80", "160", "320", "340", "all")) + " %"
-    text = " ".join(DOCUMENTS["experiments/RESULTS.md"].split())  # the quote may break across lines
+    text = FLAT["experiments/RESULTS.md"]
     assert quoted in text, f"RESULTS.md does not quote {name}: {quoted}"
 
 
@@ -161,7 +163,7 @@ def test_the_gp_ablations_quote_their_sweeps(name, field, value, lead):
     assert run["_meta"]["gp_config"][field] == value
     means = [run["LGPS"][b]["mean"] for b in ("10", "20", "40", "80", "160", "320", "all")]
     quoted = f"{lead} " + " / ".join(f"{m:.1f}" for m in means) + f" % ({sum(means) / 7:.1f} %)"
-    assert quoted in " ".join(DOCUMENTS["experiments/RESULTS.md"].split()), quoted
+    assert quoted in FLAT["experiments/RESULTS.md"], quoted
 
 
 def test_the_elbo_predictive_comparison_quotes_its_sweep():
@@ -169,21 +171,35 @@ def test_the_elbo_predictive_comparison_quotes_its_sweep():
     q, g = timings["LGPS-quadratic"], timings["LGPS"]
     faster = f"{g['sweep_seconds'] / q['sweep_seconds']:.1f}x faster vmapped"
     looped = f"{g['loop_seconds'] / q['loop_seconds']:.1f}x looped"
-    results = " ".join(DOCUMENTS["experiments/RESULTS.md"].split())
+    results = FLAT["experiments/RESULTS.md"]
     assert (f"takes {q['sweep_seconds']:.1f} s vmapped and {q['loop_seconds']:.1f} s looped with the quadratic "
             f"form, against {g['sweep_seconds']:.1f} s and {g['loop_seconds']:.1f} s with gpjax's: {faster}, "
             f"{looped}") in results
     assert f"({q['speedup']:.2f}x and {g['speedup']:.2f}x)" in results  # loop / vmapped of each
-    assert f"runs the CPU sweep {faster} and {looped}" in " ".join(DOCUMENTS["README.md"].split())
+    assert f"runs the CPU sweep {faster} and {looped}" in FLAT["README.md"]
+
+
+FLOAT32 = RESULTS / "gpu_float32"  # the H100 runs of the present code: every GP product at full float32
+
+
+def _timings(path: Path) -> dict:
+    """A GPU sweep's ``timings``, checked to be an H100's with compilation excluded."""
+    meta = json.loads(path.read_text())["_meta"]
+    assert "H100" in meta["machine"]["devices"][0]
+    assert not any(t["includes_compile"] for t in meta["timings"].values())
+    return meta["timings"]
+
+
+def _every_budget(folder: Path) -> tuple[dict, dict]:
+    """The timings of gpjax's and the quadratic form in an every-budget GPU run (one file each)."""
+    return tuple(_timings(folder / f"full_{m}_gpu_sweep.json")[m] for m in ("LGPS", "LGPS-quadratic"))
 
 
 def test_the_elbo_predictive_gpu_comparison_quotes_its_h100_run():
     h100 = RESULTS / "elbo_predictive" / "h100"
-    meta = json.loads((h100 / "elbo_predictive_gpu_sweep.json").read_text())["_meta"]
-    assert "H100" in meta["machine"]["devices"][0]
-    q, g = meta["timings"]["LGPS-quadratic"], meta["timings"]["LGPS"]
-    assert not q["includes_compile"] and not g["includes_compile"]
-    results = " ".join(DOCUMENTS["experiments/RESULTS.md"].split())
+    timings = _timings(h100 / "elbo_predictive_gpu_sweep.json")
+    q, g = timings["LGPS-quadratic"], timings["LGPS"]
+    results = FLAT["experiments/RESULTS.md"]
     assert (f"takes {q['sweep_seconds']:.2f} s vmapped and {q['loop_seconds']:.2f} s looped with the quadratic form "
             f"({q['speedup']:.1f}x), against {g['sweep_seconds']:.2f} s and {g['loop_seconds']:.2f} s with gpjax's "
             f"({g['speedup']:.1f}x): the vmapped call {g['sweep_seconds'] / q['sweep_seconds']:.1f}x faster") in results
@@ -198,12 +214,9 @@ def test_the_elbo_predictive_gpu_comparison_quotes_its_h100_run():
 
 
 def test_the_every_budget_gpu_timings_are_quoted():
-    folder = RESULTS / "elbo_predictive" / "h100_every_budget"
-    timings = {m: json.loads((folder / f"full_{m}_gpu_sweep.json").read_text())["_meta"]["timings"][m]
-               for m in ("LGPS", "LGPS-quadratic")}
-    g, q = timings["LGPS"], timings["LGPS-quadratic"]
-    assert g["fits"] == q["fits"] == 290 and not g["includes_compile"] and not q["includes_compile"]
-    results = " ".join(DOCUMENTS["experiments/RESULTS.md"].split())
+    g, q = _every_budget(RESULTS / "elbo_predictive" / "h100_every_budget")
+    assert g["fits"] == q["fits"] == 290
+    results = FLAT["experiments/RESULTS.md"]
     assert (f"LGPS takes {g['sweep_seconds']:.2f} s vmapped against {g['loop_seconds']:.2f} s looped "
             f"({g['speedup']:.1f}x) and LGPS-quadratic {q['sweep_seconds']:.2f} s against {q['loop_seconds']:.2f} s "
             f"({q['speedup']:.1f}x)") in results
@@ -213,16 +226,6 @@ def test_the_every_budget_gpu_timings_are_quoted():
     assert f"correctness in {differ[0]} and {differ[1]} choices" in results
 
 
-FLOAT32 = RESULTS / "gpu_float32"  # the H100 runs of the present code: every GP product at full float32
-
-
-def _timings(path: Path) -> dict:
-    meta = json.loads(path.read_text())["_meta"]
-    assert "H100" in meta["machine"]["devices"][0]
-    assert not any(t["includes_compile"] for t in meta["timings"].values())
-    return meta["timings"]
-
-
 def _paired(name: str) -> dict:
     return json.loads((FLOAT32 / name).read_text())["methods"]
 
@@ -230,18 +233,18 @@ def _paired(name: str) -> dict:
 def test_the_readme_quotes_the_full_float32_gpu_runs():
     table = _timings(FLOAT32 / "table" / "table_sweep.json")
     g, q = table["LGPS"], table["LGPS-quadratic"]
-    every = {m: _timings(FLOAT32 / "every_budget" / f"full_{m}_gpu_sweep.json")[m] for m in ("LGPS", "LGPS-quadratic")}
-    fits = json.loads((FLOAT32 / "table" / "batching_gpu.json").read_text())["fits"]
+    every_g, every_q = _every_budget(FLOAT32 / "every_budget")
+    batching = json.loads((FLOAT32 / "table" / "batching_gpu.json").read_text())
+    fits, product = batching["fits"], batching["pieces"]["product (M, M) x (M, N)"]
     cpu = _paired("table/paired_cpu_gpu.json")["LGPS"]
-    readme = " ".join(DOCUMENTS["README.md"].split())
+    readme = FLAT["README.md"]
     assert f"{g['speedup']:.1f}x H100; {q['speedup']:.1f}x H100 with the opt-in quadratic predictive |" in readme  # at a glance
     assert (f"on the H100 it makes the vmapped call {g['sweep_seconds'] / q['sweep_seconds']:.1f}x faster and the "
             f"ratio {q['speedup']:.1f}x, against {g['speedup']:.1f}x") in readme
-    assert (f"ratio is {every['LGPS']['speedup']:.1f}x with gpjax's form and "
-            f"{every['LGPS-quadratic']['speedup']:.1f}x with the quadratic one") in readme
+    assert (f"ratio is {every_g['speedup']:.1f}x with gpjax's form and "
+            f"{every_q['speedup']:.1f}x with the quadratic one") in readme
     assert (f"({fits['loop_step_ms']:.2f} ms on the H100), and batching 40 fits makes a step "
             f"{fits['gain']:.1f}x faster") in readme
-    product = json.loads((FLOAT32 / "table" / "batching_gpu.json").read_text())["pieces"]["product (M, M) x (M, N)"]
     needed = 40 * fits["loop_step_ms"] / 20  # a step of the 40 fits at 20x the loop's
     assert (f"{product['batch_ms']:.2f} ms for 40 on the H100 at full float32, the six take "
             f"{6 * product['batch_ms']:.1f} ms, where 20x needs the whole step of the 40 in {needed:.2f} ms") in readme
@@ -251,17 +254,16 @@ def test_the_readme_quotes_the_full_float32_gpu_runs():
 
 
 def test_the_full_float32_gpu_runs_are_quoted_in_the_record():
-    results = " ".join(DOCUMENTS["experiments/RESULTS.md"].split())
+    results = FLAT["experiments/RESULTS.md"]
     cpu, tf32 = _paired("table/paired_cpu_gpu.json")["LGPS"], _paired("table/paired_cpu_tf32gpu.json")["LGPS"]
-    assert (f"986 are the CPU's grasp and {cpu['gained'] + cpu['lost']} changes correctness ({cpu['gained']} gained, "
-            f"{cpu['lost']} lost") in results and cpu["same_grasp"] == 986
+    assert (f"{cpu['same_grasp']} are the CPU's grasp and {cpu['gained'] + cpu['lost']} changes correctness "
+            f"({cpu['gained']} gained, {cpu['lost']} lost") in results
     assert f"the run with TF32 had {tf32['same_grasp']} and {tf32['gained'] + tf32['lost']}" in results
     change, forms = _paired("every_budget/paired_tf32_float32_LGPS.json")["LGPS"], _paired("every_budget/paired_forms.json")["LGPS"]
     assert (f"full float32 against TF32 chooses the same grasp in {change['same_grasp']:,} of 7,250 choices and gains "
             f"{change['gained']} and loses {change['lost']} (p = {change['sign_test_p']:.2f}") in results
     assert f"quadratic form against gpjax's there: {forms['gained']} gained, {forms['lost']} lost (p = {forms['sign_test_p']:.2f}" in results
-    every = {m: _timings(FLOAT32 / "every_budget" / f"full_{m}_gpu_sweep.json")[m] for m in ("LGPS", "LGPS-quadratic")}
-    g, q = every["LGPS"], every["LGPS-quadratic"]
+    g, q = _every_budget(FLOAT32 / "every_budget")
     assert (f"pick the same grasp in {g['loop_same_grasp']:,} of 7,250 choices and differ in correctness in "
             f"{g['loop_right_sweep_wrong'] + g['sweep_right_loop_wrong']} ({g['loop_right_sweep_wrong']} / "
             f"{g['sweep_right_loop_wrong']})") in results
@@ -288,7 +290,7 @@ def test_the_mjx_precision_comparison_is_quoted():
     runs = {p: json.loads((FLOAT32 / "physics" / f"bench_physics_both_{p}.json").read_text()) for p in ("default", "highest")}
     assert all("H100" in r["machine"]["devices"][0] and r["batch"] == 256 for r in runs.values())
     d, h = runs["default"], runs["highest"]
-    results = " ".join(DOCUMENTS["experiments/RESULTS.md"].split())
+    results = FLAT["experiments/RESULTS.md"]
     assert (f"takes {h['mjx']['seconds']:.2f} s against {d['mjx']['seconds']:.2f} s, agrees on the same "
             f"{round(h['outcome_agreement'] * 256)} outcomes, and keeps the arm within "
             f"{h['max_abs_qpos_diff_arm']:.4f} rad against {d['max_abs_qpos_diff_arm']:.4f}") in results
