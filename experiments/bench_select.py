@@ -164,8 +164,10 @@ def main(argv=None) -> dict:
     t0 = time.perf_counter()
     model = _fit(encoder, scenes, pool, args.labels, args.seed)
     fit_s = time.perf_counter() - t0
-    # A pack carries no empty-table images: the generator then runs without its MOG2 cue.
-    bg = None if args.pack else cornell_background_dir(args.root or REPO.parent / "shared" / "data" / "cornell")
+    # The empty-table images for the MOG2 cue sit in backgrounds/ beside the scenes: in the Cornell
+    # folder, or beside a pack (experiments.pack_device copies them there). Without them the
+    # generator runs without that cue, and the JSON says so.
+    bg = cornell_background_dir(args.pack.parent if args.pack else args.root or REPO.parent / "shared" / "data" / "cornell")
     config = CandidateConfig(background_dir=str(bg) if bg else None)
 
     t0 = time.perf_counter()

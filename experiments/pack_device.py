@@ -9,6 +9,8 @@ carries at most 64 MiB, so this writes (then run with ``carry=[".carry"]``, see
 
     cornell01.npz            the Cornell scenes (``lgps_jax.data.pack``; RGB as WebP at quality 95:
                              23.5 MB for folder 01 instead of 60 MB lossless)
+    backgrounds/             Cornell's empty-table images (4 MB), for the generator's MOG2 cue in
+                             ``experiments.bench_select``
     cornell_candidates.npz   their candidates (a copy of the experiments' cache, made there if missing)
     simds.npz                the simulated dataset (seed 0), generated into SIMDS first when missing
     sim_candidates.npz       its candidates (likewise)
@@ -37,6 +39,7 @@ import tarfile
 from pathlib import Path
 
 from experiments._common import DEFAULT_CORNELL, REPO, load_scenes, scene_candidates, sim_camera
+from lgps_jax.candidates import cornell_background_dir
 
 # gpjax 1.0.0 declares jax<0.11 while the device has jax 0.11.2, hence wheels installed --no-deps.
 DEVICE_WHEELS = ("gpjax==1.0.0", "beartype", "equinox", "jaxtyping", "wadler_lindig", "lineax", "numpyro",
@@ -86,6 +89,9 @@ def main(argv=None) -> None:
     cache = REPO / "experiments" / "cache"
     cornell = load_scenes(args.cornell)
     pack_scenes(cornell, out / "cornell01.npz", rgb_quality=95)
+    backgrounds = cornell_background_dir(args.cornell)
+    if backgrounds is not None:
+        shutil.copytree(backgrounds, out / "backgrounds", dirs_exist_ok=True)
     scene_candidates(cornell, cache / "cornell_candidates.npz", args.cornell)
     shutil.copy(cache / "cornell_candidates.npz", out)
 
