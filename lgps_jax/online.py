@@ -240,8 +240,12 @@ def stream_choice(prob, mean, variance, valid, key, config: OnlineConfig) -> jax
     return choose(gp.selection_key(prob, mean, variance, rule), valid, key)
 
 
-def _session(p, stream, tests, key, active, config: OnlineConfig):
-    """One session over ``stream (S,)`` scene indices (-1 = skip), scored on ``tests (T,)``."""
+def _session(p, stream, tests, key, modes, config: OnlineConfig):
+    """One session over ``stream (S,)`` scene indices (-1 = skip), scored on ``tests (T,)``.
+
+    ``modes`` holds ``config.active`` and ``config.expert_positive == "candidate"`` as bool arrays
+    (:func:`run_sessions`), which ``config`` leaves at their defaults.
+    """
     cap = 3 * stream.shape[0]  # at most a correction (2) and a query (1) per scene
     d = p["cand_codes"].shape[-1]
     gcfg = config.gp
@@ -276,18 +280,17 @@ def _session(p, stream, tests, key, active, config: OnlineConfig):
         k_rect, k_cand = jax.random.split(k_pos)
         pos = jax.random.categorical(k_rect, jnp.where(p["positives_mask"][s], 0.0, -jnp.inf))
         pos_code, pos_width = p["positive_codes"][s, pos], p["positives"][s, pos, 3]
-        if config.expert_positive == "candidate":
-            shown = right & valid
-            c = jax.random.categorical(k_cand, jnp.where(shown, 0.0, -jnp.inf))
-            # Its opening: the nearest positive rectangle's (the expert sets the jaws as labelled).
-            gap = jnp.sum(jnp.square(p["positives"][s, :, :2] - p["cand_poses"][s, c, :2]), -1)
-            width = p["positives"][s, jnp.argmin(jnp.where(p["positives_mask"][s], gap, jnp.inf)), 3]
-            pos_code = jnp.where(shown.any(), codes[c], pos_code)
-            pos_width = jnp.where(shown.any(), width, pos_width)
+        shown = right & valid & modes["candidate_positive"]
+        c = jax.random.categorical(k_cand, jnp.where(shown, 0.0, -jnp.inf))
+        # Its opening: the nearest positive rectangle's (the expert sets the jaws as labelled).
+        gap = jnp.sum(jnp.square(p["positives"][s, :, :2] - p["cand_poses"][s, c, :2]), -1)
+        width = p["positives"][s, jnp.argmin(jnp.where(p["positives_mask"][s], gap, jnp.inf)), 3]
+        pos_code = jnp.where(shown.any(), codes[c], pos_code)
+        pos_width = jnp.where(shown.any(), width, pos_width)
         buf, count = push(buf, count, wrong & p["positives_mask"][s].any(), pos_code, 1.0, pos_width)
         ask_valid = valid & (jnp.arange(codes.shape[0]) != index)
         ask = jnp.argmax(jnp.where(ask_valid, bald(mean, var), -jnp.inf))
-        buf, count = push(buf, count, active & live & ask_valid.any(), codes[ask], right[ask].astype(jnp.float32),
+        buf, count = push(buf, count, modes["active"] & live & ask_valid.any(), codes[ask], right[ask].astype(jnp.float32),
                           widths[ask])
 
         def update(model):
@@ -309,8 +312,8 @@ def _session(p, stream, tests, key, active, config: OnlineConfig):
 
 
 @partial(jax.jit, static_argnames="config")
-def _sessions(arrays, streams, tests, keys, active, config: OnlineConfig):
-    return jax.vmap(partial(_session, arrays, config=config), in_axes=(0, 0, 0, None))(streams, tests, keys, active)
+def _sessions(arrays, streams, tests, keys, modes, config: OnlineConfig):
+    return jax.vmap(partial(_session, arrays, config=config), in_axes=(0, 0, 0, None))(streams, tests, keys, modes)
 
 
 def run_sessions(problem: OnlineProblem, streams, tests, config: OnlineConfig = OnlineConfig(),
@@ -332,7 +335,9 @@ def run_sessions(problem: OnlineProblem, streams, tests, config: OnlineConfig = 
         raise ValueError(f"run_sessions: a stream of {streams.shape[1]} scenes needs {3 * streams.shape[1]} label "
                          f"slots but GPConfig.num_inducing = {config.gp.num_inducing}; raise it")
     keys = jax.random.split(jax.random.key(seed), len(streams))
-    # ``active`` travels as an array, so both modes share one compiled session.
-    out = _sessions(_arrays(problem), jnp.asarray(streams), jnp.asarray(tests), keys, jnp.asarray(config.active),
-                    dataclasses.replace(config, active=False))
+    # The active queries and the kind of positive travel as arrays: every mode shares one compiled
+    # session (each is a few cheap selects; a compile of a session is ~10 s on a CPU).
+    modes = {"active": jnp.asarray(config.active), "candidate_positive": jnp.asarray(config.expert_positive == "candidate")}
+    out = _sessions(_arrays(problem), jnp.asarray(streams), jnp.asarray(tests), keys, modes,
+                    dataclasses.replace(config, active=False, expert_positive="label"))
     return SessionTrace(*(np.asarray(x) for x in out))

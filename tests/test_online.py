@@ -107,14 +107,22 @@ def _toy_problem(s=18, c=8, d=3, seed=0):
     return online.OnlineProblem(codes, poses, cmask, positives, pmask, pcodes), good
 
 
+def _toy_sessions():
+    """3 streams of the toy problem's scenes 8-17 and 2 padding steps, each tested on scenes 0-7."""
+    streams = np.stack([np.random.default_rng(r).permutation(np.arange(8, 18)) for r in range(3)])
+    return np.concatenate([streams, np.full((3, 2), -1)], axis=1), np.tile(np.arange(8), (3, 1))
+
+
+def _session_config(**modes) -> online.OnlineConfig:
+    # One shape and one config for every toy session, so that their modes share one compiled session.
+    return online.OnlineConfig(gp=gp.GPConfig(num_inducing=36), refit_steps=40, **modes)
+
+
 @pytest.mark.parametrize("active", [False, True])
 def test_sessions_learn_from_corrections(active):
     problem, good = _toy_problem()
-    streams = np.stack([np.random.default_rng(r).permutation(np.arange(8, 18)) for r in range(3)])
-    streams = np.concatenate([streams, np.full((3, 2), -1)], axis=1)  # padding steps change nothing
-    tests = np.tile(np.arange(8), (3, 1))
-    config = online.OnlineConfig(gp=gp.GPConfig(num_inducing=36), refit_steps=40, active=active)
-    trace = online.run_sessions(problem, streams, tests, config, seed=0)
+    streams, tests = _toy_sessions()  # padding steps change nothing
+    trace = online.run_sessions(problem, streams, tests, _session_config(active=active), seed=0)
     s = streams.shape[1]
     assert trace.n_labels.shape == trace.corrections.shape == trace.test_score.shape == (3, s + 1)
     assert trace.accepted.shape == (3, s)
@@ -140,17 +148,17 @@ def test_a_correction_adds_the_configured_kind_of_positive(expert_positive):
     problem, good = _toy_problem()
     # Rectangle codes unlike any candidate's: each positive label then tells its origin.
     problem = dataclasses.replace(problem, positive_codes=problem.positive_codes + 10.0)
-    streams, tests = np.arange(8, 18)[None], np.arange(8)[None]
-    config = online.OnlineConfig(gp=gp.GPConfig(num_inducing=30), refit_steps=10, expert_positive=expert_positive)
-    trace = online.run_sessions(problem, streams, tests, config, seed=1)
-    positive = trace.label_mask[0] & (trace.label_y[0] > 0.5)
-    assert positive.sum() == np.diff(trace.corrections[0]).sum() > 0
-    given = trace.label_codes[0][positive]
+    streams, tests = _toy_sessions()
+    trace = online.run_sessions(problem, streams, tests, _session_config(expert_positive=expert_positive), seed=1)
     right = problem.cand_codes[8:18][good[8:18]]
     rectangles = problem.positive_codes[8:18][problem.positives_mask[8:18]]
     source = right if expert_positive == "candidate" else rectangles
-    # Every positive given is one of the right candidates (or one of the rectangles) of the stream.
-    assert np.all(np.min(np.abs(given[:, None] - source[None]).max(-1), axis=1) < 1e-6)
+    for r in range(len(streams)):
+        positive = trace.label_mask[r] & (trace.label_y[r] > 0.5)
+        assert positive.sum() == np.diff(trace.corrections[r]).sum() > 0
+        given = trace.label_codes[r][positive]
+        # Every positive given is one of the right candidates (or one of the rectangles) of the stream.
+        assert np.all(np.min(np.abs(given[:, None] - source[None]).max(-1), axis=1) < 1e-6)
 
 
 @pytest.mark.parametrize("stream_selection", gp.SELECTION_RULES)
