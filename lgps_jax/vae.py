@@ -111,7 +111,14 @@ class VAE(nnx.Module):
 
 def init_vae(config: VAEConfig, seed: int = 0) -> tuple[nnx.GraphDef, nnx.State]:
     """A freshly initialised VAE as ``(graphdef, params)``."""
-    return nnx.split(VAE(config, rngs=nnx.Rngs(seed)))
+    return vae_graphdef(config), _init_params(config, seed)
+
+
+@partial(jax.jit, static_argnums=(0, 1))
+def _init_params(config: VAEConfig, seed: int) -> nnx.State:
+    # One program for every layer's draw: eagerly each initialiser compiles on its own (6.6 s for
+    # the Cornell VAE on a cold 2-core CPU against 3.2 s), with the same weights bit for bit.
+    return nnx.split(VAE(config, rngs=nnx.Rngs(seed)))[1]
 
 
 def vae_graphdef(config: VAEConfig) -> nnx.GraphDef:

@@ -78,12 +78,14 @@ def test_quadratic_moments_equal_gpjax_s_predictive(n_labels, num_inducing):
     model = gp.fit(x, y, mask, jax.random.key(2), gp.GPConfig(num_inducing=num_inducing, steps=150))
     xt = jax.random.normal(jax.random.key(5), (80, 4))
     _, mean, variance = gp.predict(model, xt)
-    q_mean, q_variance = gp.quadratic_moments(model.q, xt)
+    # Jitted as a fit runs them: op by op, each of their ~200 operations would compile on its own.
+    q_mean, q_variance = jax.jit(gp.quadratic_moments)(model.q, xt)
     np.testing.assert_allclose(q_mean, mean, atol=1e-4)
     np.testing.assert_allclose(q_variance, variance, atol=1e-3)
     quadratic = gp.GPConfig(num_inducing=num_inducing, elbo_predictive="quadratic")
-    assert float(gp.negative_elbo(model.q, x, y, mask, quadratic)) == pytest.approx(
-        float(gp.negative_elbo(model.q, x, y, mask)), rel=1e-4)
+    elbo = jax.jit(gp.negative_elbo, static_argnames="config")
+    assert float(elbo(model.q, x, y, mask, config=quadratic)) == pytest.approx(
+        float(elbo(model.q, x, y, mask, config=gp.GPConfig())), rel=1e-4)
 
 
 def _dot_precisions(jaxpr) -> list:
@@ -272,21 +274,27 @@ def test_opening_regressor_is_exact_up_to_m_positives_and_scales_past_them():
     openings = jnp.asarray(30.0 * np.exp(0.3 * rng.normal(size=40)), jnp.float32)
     positive = jnp.asarray(rng.random(40) < 0.5)
     config = gp.GPConfig(num_inducing=64)
-    kernel = gp.heuristic_kernel(x, jnp.ones(40, bool), config)
+    heuristic = jax.jit(gp.heuristic_kernel, static_argnames="config")
+    kernel = heuristic(x, jnp.ones(40, bool), config=config)
     reg = gp.fit_opening(x, openings, positive, kernel, config)
-    # Exact GP regression of the log openings on the positives alone (correlation kernel, noise
-    # ratio opening_noise).
+
+    @jax.jit  # one program, not ~100 operations compiled one by one
+    def exact_regression(xp, yp):
+        """Exact GP regression of the log openings on the positives alone (correlation kernel, noise
+        ratio opening_noise)."""
+        corr = kernel.gram(xp).as_matrix() / val(kernel.variance)
+        cross = kernel.cross_covariance(x, xp) / val(kernel.variance)
+        return yp.mean() + cross @ jnp.linalg.solve(corr + config.opening_noise * jnp.eye(len(xp)), yp - yp.mean())
+
     xp, yp = x[np.asarray(positive)], jnp.log(openings[np.asarray(positive)])
-    corr = kernel.gram(xp).as_matrix() / val(kernel.variance)
-    cross = kernel.cross_covariance(x, xp) / val(kernel.variance)
-    exact = yp.mean() + cross @ jnp.linalg.solve(corr + config.opening_noise * jnp.eye(len(xp)), yp - yp.mean())
+    exact = exact_regression(xp, yp)
     assert reg.codes.shape == (64, 4) and int((reg.weights != 0).sum()) == len(xp)
     np.testing.assert_allclose(gp.predict_opening(reg, x), jnp.exp(exact), atol=0.2)  # K_zz's jitter, nothing else
     # 20,000 positives through 128 regressors: finite, and it follows a smooth opening function.
     big = jnp.asarray(rng.normal(size=(20_000, 32)), jnp.float32)
     target = 40.0 + 5.0 * big[:, 0]
     reg = gp.fit_opening(big, target, jnp.ones(20_000, bool),
-                         gp.heuristic_kernel(big[:500], jnp.ones(500, bool), gp.GPConfig()), gp.GPConfig())
+                         heuristic(big[:500], jnp.ones(500, bool), config=gp.GPConfig()), gp.GPConfig())
     assert reg.codes.shape == (128, 32) and bool(jnp.all(jnp.isfinite(reg.weights)))
     assert np.corrcoef(np.asarray(gp.predict_opening(reg, big[:1000])), np.asarray(target[:1000]))[0, 1] > 0.95
 

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Sequence
+from functools import partial
 from typing import NamedTuple
 
 import jax
@@ -194,6 +195,13 @@ def validation_loss(config: CNNConfig, graphdef, images, labels: PoseLabels, par
         return np.where(count > 0, total / count, np.nan)
 
 
+@partial(jax.jit, static_argnums=0)
+def _init_run(vae_config: VAEConfig, key: jax.Array) -> nnx.State:
+    """One run's classifier weights, as eagerly bit for bit; one compile per config (eagerly every
+    initialiser's shape compiles on its own)."""
+    return nnx.as_pure(nnx.split(PatchClassifier(vae_config, rngs=nnx.Rngs(key)))[1])
+
+
 def train_classifiers(config: CNNConfig, images, train_labels: PoseLabels, val_labels: PoseLabels,
                       key) -> TrainedClassifiers:
     """Trains ``R`` classifiers, each on its ``train_labels``, early-stopped on its ``val_labels``.
@@ -213,7 +221,7 @@ def train_classifiers(config: CNNConfig, images, train_labels: PoseLabels, val_l
     graphdef = nnx.split(PatchClassifier(config.vae, rngs=nnx.Rngs(0)))[0]
     carries = []
     for k in jax.random.split(key_init, n_runs):
-        params = nnx.as_pure(nnx.split(PatchClassifier(config.vae, rngs=nnx.Rngs(k)))[1])
+        params = _init_run(config.vae, k)
         carries.append((params, optax.adam(config.lr).init(params)))
     run_labels = [] if parallel else [take_run(train_labels, r) for r in range(n_runs)]
     stopped = train_early_stopped(

@@ -73,6 +73,16 @@ def make_model(config: BaselineConfig, rngs: nnx.Rngs) -> nnx.Module:
     return GRConvNet(config.in_channels, config.channels, config.n_residual, dtype=dtype, rngs=rngs)
 
 
+@functools.partial(jax.jit, static_argnums=0)
+def _init_run(config: BaselineConfig, key: jax.Array) -> tuple[nnx.State, nnx.State]:
+    """One run's ``(params, batch_stats)``, the same bit for bit as eagerly.
+
+    Jitted per run, not vmapped over runs: one compile per config whatever the number of runs, where
+    eagerly every initialiser's shape compiles on its own (and a vmap recompiles for each count).
+    """
+    return nnx.as_pure(nnx.split(make_model(config, nnx.Rngs(key)), nnx.Param, nnx.BatchStat)[1:])
+
+
 def apply(graphdef, params, stats, inputs, train: bool):
     """Maps ``(N, S, S, 4)`` of inputs ``(N, S, S, C)`` and the updated batch-norm statistics."""
     model = nnx.merge(graphdef, params, stats)
@@ -185,11 +195,9 @@ def train(config: BaselineConfig, images, train_targets: Targets, val_targets: T
     key_init, key_train = jax.random.split(key)
 
     graphdef, _, _ = nnx.split(make_model(config, nnx.Rngs(0)), nnx.Param, nnx.BatchStat)
-    # Eager initialisation, one run after the other: each initialiser shape compiles once per process,
-    # whereas a jitted vmap of the whole initialisation recompiles (slowly) for every number of runs.
     carries = []
     for k in jax.random.split(key_init, n_runs):
-        params, stats = nnx.as_pure(nnx.split(make_model(config, nnx.Rngs(k)), nnx.Param, nnx.BatchStat)[1:])
+        params, stats = _init_run(config, k)
         carries.append((params, stats, _optimizer(config).init(params)))
     run_targets = [] if parallel else [take_run(train_targets, r) for r in range(n_runs)]
     stopped = train_early_stopped(
