@@ -1,6 +1,6 @@
 """Packs what a GPU run on the device machine needs into one ignored folder (default ``.carry/``).
 
-    python -m experiments.pack_device [--cornell ROOT] [--sim SIMDS] [--out .carry]
+    python -m experiments.pack_device [--cornell ROOT] [--sim SIMDS | --cornell-only] [--out .carry]
     python -m experiments.pack_device --physics [--out .carry]
 
 The device machine gets the working tree but neither ``../shared`` nor gpjax / mujoco, and a call
@@ -78,6 +78,8 @@ def main(argv=None) -> None:
     ap.add_argument("--out", default=str(REPO / ".carry"))
     ap.add_argument("--python-version", default="3.12", help="the device machine's Python, for the wheels")
     ap.add_argument("--physics", action="store_true", help="MuJoCo wheels and the Panda instead of the scenes")
+    ap.add_argument("--cornell-only", action="store_true",
+                    help="leave the simulated dataset out (JOB=bench-select and the Cornell jobs need only Cornell)")
     args = ap.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -95,18 +97,20 @@ def main(argv=None) -> None:
     scene_candidates(cornell, cache / "cornell_candidates.npz", args.cornell)
     shutil.copy(cache / "cornell_candidates.npz", out)
 
-    sim = Path(args.sim)
-    if not (sim / "objects.csv").is_file():
-        write_dataset(sim)  # not make_sim_dataset.py: that one also rewrites its committed results
-    scenes = load_scenes(sim)
-    pack_scenes(scenes, out / "simds.npz")
-    scene_candidates(scenes, cache / "sim_candidates.npz", sim)
-    shutil.copy(cache / "sim_candidates.npz", out)
-    (out / "sim_pixel_size.txt").write_text(f"{sim_camera(scenes).table_pixel_size!r}\n")
+    sims = []
+    if not args.cornell_only:
+        sim = Path(args.sim)
+        if not (sim / "objects.csv").is_file():
+            write_dataset(sim)  # not make_sim_dataset.py: that one also rewrites its committed results
+        sims = load_scenes(sim)
+        pack_scenes(sims, out / "simds.npz")
+        scene_candidates(sims, cache / "sim_candidates.npz", sim)
+        shutil.copy(cache / "sim_candidates.npz", out)
+        (out / "sim_pixel_size.txt").write_text(f"{sim_camera(sims).table_pixel_size!r}\n")
 
     _download(DEVICE_WHEELS, out / "wheels", args.python_version)
     size = sum(f.stat().st_size for f in out.rglob("*") if f.is_file())
-    print(f"{out}: {len(cornell)} Cornell + {len(scenes)} simulated scenes, wheels; {size / 2**20:.1f} MiB")
+    print(f"{out}: {len(cornell)} Cornell + {len(sims)} simulated scenes, wheels; {size / 2**20:.1f} MiB")
 
 
 if __name__ == "__main__":
