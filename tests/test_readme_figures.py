@@ -117,8 +117,8 @@ def test_the_headline_table_is_the_committed_results():
     hammer = [load(name) for name in ("hammer.json", "hammer_seed100.json")]
     views = hammer[0]["views"]
     physics = load("gpu/bench_physics_both.json")
-    select = {"CPU": load("bench_select_cpu.json")["stages"], "GPU": load("gpu/bench_select_gpu.json")["stages"]}
-    select_card = load("gpu/bench_select_gpu.json")["machine"]["devices"][0].split()[1]
+    select_gpu = load("gpu/bench_select_gpu.json")
+    select, select_card = {"CPU": load("bench_select_cpu.json")["stages"], "GPU": select_gpu["stages"]}, _card(select_gpu)
     preferred = [p for run in hammer for p in run["lgps"]["preferred"]]
     expected = {
         "Cornell, LGPS, test scenes right @20 labels": f"{full['LGPS']['20']['mean']:.1f} %",
@@ -141,7 +141,7 @@ def test_the_headline_table_is_the_committed_results():
         "GP query -> grasp": f"{_ms(select['CPU']['query']['median_s'])} ms CPU, "
                              f"{_ms(select['GPU']['query']['median_s'])} ms {select_card}",
         "256 grasps executed in MJX":
-            f"{physics['mjx']['seconds']:.2f} s {physics['machine']['devices'][0].split()[1]},"
+            f"{physics['mjx']['seconds']:.2f} s {_card(physics)},"
             f" the {physics['steps_per_grasp']}-step plan",
     }
     for row, cell in expected.items():
@@ -149,6 +149,11 @@ def test_the_headline_table_is_the_committed_results():
     ratios = ", ".join(f"{t['corrections_ratio']:.2f}" for t in online.values())
     assert f"**missed** ({ratios})" in dict((r[0], r[3]) for r in table[1:])[
         "online: labels to the offline 80 % level, corrections vs random"]
+
+
+def _card(run: dict) -> str:
+    """The GPU a run's JSON names, as the documents write it: "NVIDIA H100 80GB HBM3" -> "H100"."""
+    return run["machine"]["devices"][0].split()[1]
 
 
 def _ms(seconds: float) -> str:
@@ -171,7 +176,7 @@ SELECTION_ROWS = {"candidate generator (OpenCV, host)": "generate", "`make_image
 def test_the_selection_table_quotes_both_bench_select_runs(document):
     runs = {"CPU": json.loads((RESULTS / "bench_select_cpu.json").read_text()),
             "GPU": json.loads((RESULTS / "gpu" / "bench_select_gpu.json").read_text())}
-    card = runs["GPU"]["machine"]["devices"][0].split()[1]  # "NVIDIA H100 80GB HBM3" -> "H100"
+    card = _card(runs["GPU"])
     (table,) = _tables("| stage | CPU, median (max) per scene", DOCUMENTS[document])
     assert table[0][2] == f"{card}, median (max)"
     rows = {row[0]: row for row in table[1:]}
@@ -181,20 +186,19 @@ def test_the_selection_table_quotes_both_bench_select_runs(document):
             times = run["stages"][stage]
             assert rows[row][column] == f"{_ms(times['median_s'])} ms ({_ms(times['max_s'])})", f"{document}, {row}"
     cpu, gpu = (run["ratios"] for run in runs.values())
-    median = {name: run["stages"] for name, run in runs.items()}
+    stages = {name: run["stages"] for name, run in runs.items()}
     assert (f"2 s: {_times(cpu['reference_extract_encode_over_ours'])} under on the CPU, "
             f"{_times(gpu['reference_extract_encode_over_ours'])} under on the {card}") in rows["patches + codes (jit + vmap)"][3]
-    assert (f"{_ms(median['CPU']['extract_encode_cv2_loop']['median_s'])} ms on the CPU "
+    assert (f"{_ms(stages['CPU']['extract_encode_cv2_loop']['median_s'])} ms on the CPU "
             f"({_times(cpu['cv2_loop_over_ours_extract_encode'])} slower), "
-            f"{_ms(median['GPU']['extract_encode_cv2_loop']['median_s'])} ms on the {card} "
+            f"{_ms(stages['GPU']['extract_encode_cv2_loop']['median_s'])} ms on the {card} "
             f"({_times(gpu['cv2_loop_over_ours_extract_encode'])} slower)") in rows["patches + codes (jit + vmap)"][3]
     query = rows["GP query -> choice -> opening -> height (jit)"][3]
     assert (f"0.06 s: {_times(cpu['reference_query_over_ours'])} under on the CPU, "
             f"{_times(gpu['reference_query_over_ours'])} under on the {card}") in query
-    assert (f"{_ms(median['CPU']['query_eager']['median_s'])} ms ({_times(cpu['eager_over_jit_query'])} slower), "
-            f"{_ms(median['GPU']['query_eager']['median_s'])} ms ({_times(gpu['eager_over_jit_query'])} slower)") in query
-    gpu_stages = median["GPU"]
-    share = gpu_stages["generate"]["median_s"] / sum(gpu_stages[k]["median_s"] for k in ("generate", "image7", "select_arrays"))
+    assert (f"{_ms(stages['CPU']['query_eager']['median_s'])} ms ({_times(cpu['eager_over_jit_query'])} slower), "
+            f"{_ms(stages['GPU']['query_eager']['median_s'])} ms ({_times(gpu['eager_over_jit_query'])} slower)") in query
+    share = stages["GPU"]["generate"]["median_s"] / sum(stages["GPU"][k]["median_s"] for k in ("generate", "image7", "select_arrays"))
     assert re.search(rf"the host's OpenCV segmentation (\(the generator\) )?is {100 * share:.0f} % of", FLAT[document])
     assert all(run["generator_background_model"] for run in runs.values())  # "both machines run it with the MOG2 cue"
     assert all(scene["same_choice"] for run in runs.values() for scene in run["per_scene"])
