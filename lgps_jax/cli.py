@@ -1,7 +1,7 @@
 """The ``lgps`` command line: label, fit, select, candidates, sweep, demo.
 
     lgps label labels.jsonl --scene data/01/pcd0100r.png --grasp 310 240 0.4 35 --positive --who me
-    lgps fit labels.jsonl --vae lgps_jax/assets/vae_cornell.msgpack --out model.msgpack
+    lgps fit labels.jsonl --out model.msgpack
     lgps select scene_r.png scene_d.tiff --model model.msgpack --json
     lgps candidates --scene pcd0100 --out candidates.png
     lgps sweep --replicates 2 --budget-step 20
@@ -152,20 +152,21 @@ def cmd_label(args) -> int:
 def cmd_fit(args) -> int:
     from lgps_jax import gp
     from lgps_jax.labels import labels_by_scene, read_labels
-    from lgps_jax.select import fit_model, load_encoder
+    from lgps_jax.select import DEFAULT_VAE, fit_model, load_encoder
 
+    vae = args.vae or DEFAULT_VAE
     labels = read_labels(args.store)
     if not labels:
         raise CommandError(f"label store {args.store} is empty; add labels with `lgps label` first")
     grouped = labels_by_scene(labels)
     scenes = [_read_scene(path, _depth_next_to(path), args.fill_depth_holes) for path in grouped]
-    encoder = load_encoder(args.vae)
+    encoder = load_encoder(vae)
     config = gp.GPConfig(steps=args.steps, num_inducing=args.inducing, selection=args.selection)
     jitter = label_jitter.from_arguments(args)
     model = fit_model(encoder, scenes, [g for g, _ in grouped.values()], [p for _, p in grouped.values()], config,
                       args.seed, jitter)
     n_pos = sum(label.positive for label in labels)
-    save_model(args.out, model, args.vae, config, {"store": str(Path(args.store).resolve()), "scenes": len(scenes),
+    save_model(args.out, model, vae, config, {"store": str(Path(args.store).resolve()), "scenes": len(scenes),
                                                    "positives": n_pos, "negatives": len(labels) - n_pos,
                                                    "label_jitter": dataclasses.asdict(jitter),
                                                    "n_codes": len(labels) * jitter.codes_per_label})
@@ -339,10 +340,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("fit", help="fit the preference GP from a label store and a VAE, save it",
                        description="Fit LGPS's classifier and opening regressor on every label of a store.")
     p.add_argument("store", help="label store file")
-    p.add_argument("--vae", required=True, help="VAE checkpoint (e.g. lgps_jax/assets/vae_cornell.msgpack)")
+    p.add_argument("--vae", default=None, help="VAE checkpoint (default: the committed Cornell VAE, "
+                   "lgps_jax/assets/vae_cornell.msgpack, as lgps_jax.select.load_encoder)")
     p.add_argument("--out", required=True, help="model file to write")
-    p.add_argument("--steps", type=int, default=gp.GPConfig.steps, help="Adam steps of the GP fit")
-    p.add_argument("--inducing", type=int, default=gp.GPConfig.num_inducing, help="inducing points")
+    p.add_argument("--steps", type=int, default=gp.GPConfig.steps, help="Adam steps of the GP fit (default %(default)s)")
+    p.add_argument("--inducing", type=int, default=gp.GPConfig.num_inducing, help="inducing points (default %(default)s)")
     gp.add_selection_argument(p)  # stored with the model
     label_jitter.add_arguments(p)
     _add_fill_holes(p)

@@ -111,6 +111,20 @@ def test_fit_writes_a_loadable_model(fitted, vae):
     assert model.gp_config.num_inducing == 8
 
 
+def test_fit_defaults_to_the_committed_vae_as_load_encoder_does(fitted, vae, tmp_path, monkeypatch):
+    # Without --vae, `lgps fit` uses lgps_jax.select.DEFAULT_VAE (pointed at the tiny VAE here, to keep
+    # the test cheap) and records that path, so `lgps select` finds the same encoder.
+    import lgps_jax.select
+
+    monkeypatch.setattr(lgps_jax.select, "DEFAULT_VAE", Path(vae))
+    store, model_path = fitted
+    out = tmp_path / "default.msgpack"
+    assert cli.main(["fit", str(store), "--out", str(out), "--steps", "30", "--inducing", "8"]) == 0
+    (model, meta), (reference, _) = cli.load_model(out), cli.load_model(model_path)
+    assert meta["vae"] == str(Path(vae).resolve())
+    np.testing.assert_array_equal(model.opening.codes, reference.opening.codes)
+
+
 def test_fit_errors(fitted, vae, tmp_path, capsys):
     store, _ = fitted
     out = tmp_path / "m.msgpack"
