@@ -112,10 +112,16 @@ def _cornell_scene(root: str | Path, scene_id: str):
         return load_cornell(root, scene_ids=[scene_id])[0]
 
 
-def _candidate_config(backgrounds: str | None):
-    from lgps_jax.candidates import CandidateConfig
+def _candidate_config(backgrounds: str | None, image: Path):
+    """The generator's config for ``image``. Without ``--backgrounds``, the empty-table images of the
+    Cornell-layout dataset the image lies in (``ROOT/backgrounds`` for ``ROOT/01/pcd0100r.png``), when
+    there are any: the MOG2 cue the experiments' candidates were made with."""
+    from lgps_jax.candidates import CandidateConfig, cornell_background_dir
 
-    if backgrounds is not None and not Path(backgrounds).is_dir():
+    if backgrounds is None:
+        found = cornell_background_dir(Path(image).resolve().parent.parent)
+        return CandidateConfig(background_dir=str(found) if found else None)
+    if not Path(backgrounds).is_dir():
         raise CommandError(f"--backgrounds {backgrounds}: folder not found; expected empty-table *.png images")
     return CandidateConfig(background_dir=backgrounds)
 
@@ -188,11 +194,13 @@ def cmd_select(args) -> int:
 
     scene = _read_scene(args.image, args.depth, args.fill_depth_holes)
     model, meta = load_model(args.model, args.vae)
-    sel = select(scene, model, _candidate_config(args.backgrounds), seed=args.seed)
+    generator = _candidate_config(args.backgrounds, scene.path)
+    sel = select(scene, model, generator, seed=args.seed)
     x, y, theta, width, height = (float(v) for v in sel.grasp)
     result = {"image": str(args.image), "x": x, "y": y, "theta": theta, "opening": width, "height": height,
               "z": sel.z, "score": float(sel.scores[sel.index]), "candidate": sel.index,
-              "n_candidates": int(len(sel.candidates)), "model": str(args.model)}
+              "n_candidates": int(len(sel.candidates)), "backgrounds": generator.background_dir,
+              "model": str(args.model)}
     out = Path(args.out) if args.out else Path(f"{scene.scene_id}_selection.png")
     _draw_selection(scene.rgb, sel, out)
     result["figure"] = str(out)
@@ -200,8 +208,8 @@ def cmd_select(args) -> int:
         print(json.dumps(result))
     else:
         print(f"grasp x={x:.1f} y={y:.1f} theta={theta:.3f} rad opening={width:.1f} px height={height:.0f} px "
-              f"z={sel.z:.3f} (score {result['score']:.3f}, candidate {sel.index} of {len(sel.candidates)}); "
-              f"drawn in {out}")
+              f"z={sel.z:.3f} (score {result['score']:.3f}, candidate {sel.index} of {len(sel.candidates)}"
+              f"{', MOG2 cue from ' + generator.background_dir if generator.background_dir else ''}); drawn in {out}")
     return 0
 
 
@@ -222,19 +230,16 @@ def _draw_selection(rgb, sel, out: Path) -> None:
 
 
 def cmd_candidates(args) -> int:
-    from lgps_jax.candidates import cornell_background_dir, generate
+    from lgps_jax.candidates import generate
     from lgps_jax.patches import PatchConfig, extract_patches, make_image7
 
     if (args.rgb is None) != (args.depth is None):
         raise CommandError("--rgb and --depth go together; give both or neither")
     if args.rgb is not None:
         scene = _read_scene(args.rgb, args.depth, args.fill_depth_holes)
-        backgrounds = args.backgrounds
     else:
         scene = _cornell_scene(args.root, args.scene)
-        bg = cornell_background_dir(args.root)
-        backgrounds = args.backgrounds or (str(bg) if bg else None)
-    candidates = generate(scene.rgb, scene.depth, _candidate_config(backgrounds), seed=args.seed)
+    candidates = generate(scene.rgb, scene.depth, _candidate_config(args.backgrounds, scene.path), seed=args.seed)
     config = PatchConfig(size=args.patch_size, scale=args.scale)
     pick = np.linspace(0, len(candidates) - 1, min(args.patches, len(candidates))).round().astype(int)
     patches = np.asarray(extract_patches(make_image7(scene.rgb, scene.depth, config), candidates[pick], config))
@@ -358,7 +363,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--model", required=True, help="model file written by `lgps fit`")
     p.add_argument("--vae", default=None, help="VAE checkpoint (default: the one the model was fitted with)")
     p.add_argument("--out", default=None, help="PNG to draw the choice in (default: <image>_selection.png)")
-    p.add_argument("--backgrounds", default=None, help="folder of empty-table images (MOG2 cue)")
+    p.add_argument("--backgrounds", default=None,
+                   help="folder of empty-table images, the MOG2 cue (default: ROOT/backgrounds when the image is "
+                        "ROOT/NN/pcdXXXXr.png of a Cornell-layout folder that has them)")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
     _add_fill_holes(p)
     p.add_argument("--seed", type=int, default=0)
@@ -372,7 +379,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rgb", default=None, help="RGB image instead of a Cornell scene")
     p.add_argument("--depth", default=None, help="depth TIFF going with --rgb")
     _add_fill_holes(p)
-    p.add_argument("--backgrounds", default=None, help="folder of empty-table images (default: ROOT/backgrounds)")
+    p.add_argument("--backgrounds", default=None, help="folder of empty-table images (default: the scene's ROOT/backgrounds, if any)")
     p.add_argument("--patches", type=int, default=8, help="how many patches to show (default: %(default)s)")
     p.add_argument("--patch-size", type=int, default=64, help="patch side in pixels (default: %(default)s)")
     p.add_argument("--scale", type=float, default=2.0, help="image pixels per patch pixel (default: %(default)s)")

@@ -154,9 +154,33 @@ def test_select_prints_json_and_draws(fitted, scene_files, tmp_path, capsys):
     assert 0 <= result["x"] < 640 and 0 <= result["y"] < 480 and -np.pi / 2 <= result["theta"] < np.pi / 2
     assert result["opening"] == pytest.approx(35.0, abs=1.0)  # the positives' opening
     assert png.stat().st_size > 10_000
+    assert result["backgrounds"] is None  # a scratch folder, no Cornell layout around it: no MOG2 cue
     code, out, _ = run(["select", scene_files / "pcd0101r.png", scene_files / "pcd0101d.tiff", "--model", model,
                         "--out", png], capsys)
-    assert code == 0 and out.startswith("grasp x=")
+    assert code == 0 and out.startswith("grasp x=") and "MOG2" not in out
+
+
+def test_select_finds_the_empty_table_images_of_a_cornell_folder(fitted, cornell_root, tmp_path, capsys):
+    # A scene of a Cornell-layout folder gets ROOT/backgrounds, the MOG2 cue the experiments' candidates
+    # were made with, as `lgps candidates` and the README's Python example do; --backgrounds still wins.
+    _, model = fitted
+    rgb, depth = cornell_root / "01" / "pcd0101r.png", cornell_root / "01" / "pcd0101d.tiff"
+    bg = cornell_background_dir(cornell_root)
+    code, out, err = run(["select", rgb, depth, "--model", model, "--json", "--out", tmp_path / "a.png"], capsys)
+    assert code == 0, err
+    found = json.loads(out)
+    assert Path(found["backgrounds"]) == bg.resolve()
+    explicit = tmp_path / "bg"
+    shutil.copytree(bg, explicit)
+    code, out, err = run(["select", rgb, depth, "--model", model, "--json", "--out", tmp_path / "b.png",
+                          "--backgrounds", explicit], capsys)
+    assert code == 0, err
+    given = json.loads(out)
+    assert given["backgrounds"] == str(explicit)
+    # Same images, so the same candidates up to OpenCV's GrabCut noise (RESULTS.md, Notes).
+    assert abs(found["n_candidates"] - given["n_candidates"]) <= max(2, given["n_candidates"] // 50)
+    code, out, _ = run(["select", rgb, depth, "--model", model, "--out", tmp_path / "c.png"], capsys)
+    assert code == 0 and f"MOG2 cue from {bg.resolve()}" in out
 
 
 def test_select_errors(fitted, scene_files, tmp_path, capsys):
