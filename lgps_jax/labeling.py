@@ -2,8 +2,9 @@
 
 ``draw_grasps`` puts grasp rectangles on a matplotlib axis (the CLI's PNGs use it too).
 ``LabelingView`` shows a scene with its candidates: a left click proposes the ``n_nearest``
-candidates closest to the click (highlighted, the closest selected); a key press marks the selected
-one -- ``p`` positive, ``n`` negative, ``right``/``tab`` the next proposed one -- and appends it to
+candidates closest to the click (highlighted, the closest selected); a double click marks the
+candidate nearest to it positive and a right click negative, and keys act on the proposed ones --
+``p`` positive, ``n`` negative, ``right``/``tab`` the next proposed one. Each mark is appended to
 the label store (``lgps_jax.labels``). It works with any interactive matplotlib backend; in Jupyter,
 ``%matplotlib widget`` needs the ``ipympl`` package (not a dependency). Its handlers are plain
 methods, so the same flow runs without a GUI (``click(x, y)``, ``mark(positive)``).
@@ -67,7 +68,8 @@ class LabelingView:
         self._highlight = ()
         ax.imshow(rgb)
         ax.scatter(candidates[:, 0], candidates[:, 1], s=4, c="yellow")
-        ax.set_title("click near a grasp; p = positive, n = negative, tab = next")
+        ax.set_title("click: nearest grasps; double click: positive; right click: negative; "
+                     "p / n / tab on the proposed", fontsize=8)
         canvas = ax.figure.canvas
         self._connections = [canvas.mpl_connect("button_press_event", self._on_click),
                              canvas.mpl_connect("key_press_event", self._on_key)]
@@ -109,17 +111,23 @@ class LabelingView:
         self.ax.figure.canvas.draw_idle()
 
     def _on_click(self, event):
-        if event.inaxes is self.ax and event.button == 1 and event.xdata is not None:
-            self.click(event.xdata, event.ydata)
+        if event.inaxes is not self.ax or event.xdata is None or event.button not in (1, 3):
+            return
+        # matplotlib delivers a double click as a click, then a click with dblclick set: the first
+        # proposes, the second marks what it proposed.
+        self.click(event.xdata, event.ydata)
+        if event.button == 3 or event.dblclick:
+            self._reported(self.mark, event.button == 1)
 
     def _on_key(self, event):
+        if event.key in ("p", "n"):
+            self._reported(self.mark, event.key == "p")
+        elif event.key in ("tab", "right"):
+            self.next()
+
+    def _reported(self, fn, *args):
         try:
-            if event.key == "p":
-                self.mark(True)
-            elif event.key == "n":
-                self.mark(False)
-            elif event.key in ("tab", "right"):
-                self.next()
+            return fn(*args)
         except ValueError as e:  # a duplicate or nothing selected: say so on the figure, keep going
             self.ax.set_title(str(e).replace(f"{self.store}: ", "")[:120], fontsize=8)
             self.ax.figure.canvas.draw_idle()

@@ -140,8 +140,16 @@ def test_labeling_view_click_proposes_nearest_and_marks_to_the_store(tmp_path):
                         who="clicker", n_nearest=2)
     with pytest.raises(ValueError, match="click near a grasp first"):
         view.mark(True)
-    # A left click in the axes (as matplotlib delivers it) proposes the 2 nearest, closest first.
-    view._on_click(SimpleNamespace(inaxes=ax, button=1, xdata=48.0, ydata=20.0))
+    from matplotlib.backend_bases import MouseEvent
+
+    def press(x, y, button, dblclick=False):  # a mouse event at image point (x, y), through the canvas
+        fig.canvas.draw()
+        px, py = ax.transData.transform((x, y))
+        event = MouseEvent("button_press_event", fig.canvas, px, py, button=button, dblclick=dblclick)
+        fig.canvas.callbacks.process(event.name, event)
+
+    # A left click in the axes proposes the 2 nearest, closest first.
+    press(48, 20, 1)
     np.testing.assert_array_equal(view.proposed, [1, 2])
     assert view.selected == 1
     view._on_key(SimpleNamespace(key="p"))
@@ -153,6 +161,17 @@ def test_labeling_view_click_proposes_nearest_and_marks_to_the_store(tmp_path):
     # Marking the same candidate again is refused by the store and reported on the figure, not raised.
     view._on_key(SimpleNamespace(key="n"))
     assert "already labels this grasp" in ax.get_title() and len(read_labels(store_path)) == 2
+    # Then a double click marks the candidate nearest to it positive, a right click negative; a middle
+    # click does nothing.
+    press(198, 103, 1)
+    press(198, 103, 1, dblclick=True)
+    press(11, 9, 3)
+    press(100, 60, 2)
+    got = read_labels(store_path)
+    assert [(g.positive, g.grasp[:2]) for g in got[2:]] == [(True, (200.0, 100.0)), (False, (10.0, 10.0))]
+    assert view.selected == 0 and len(got) == 4
+    press(11, 9, 3)  # the same negative again: refused by the store, said on the figure
+    assert "already labels this grasp" in ax.get_title() and len(read_labels(store_path)) == 4
     with pytest.raises(ValueError, match="no candidates"):
         LabelingView(ax, np.zeros((8, 8, 3), np.uint8), "s.png", np.zeros((0, 3)), store_path)
     plt.close(fig)
