@@ -173,9 +173,9 @@ def cmd_fit(args) -> int:
                       args.seed, jitter)
     n_pos = sum(label.positive for label in labels)
     save_model(args.out, model, vae, config, {"store": str(Path(args.store).resolve()), "scenes": len(scenes),
-                                                   "positives": n_pos, "negatives": len(labels) - n_pos,
-                                                   "label_jitter": dataclasses.asdict(jitter),
-                                                   "n_codes": len(labels) * jitter.codes_per_label})
+                                              "positives": n_pos, "negatives": len(labels) - n_pos,
+                                              "label_jitter": dataclasses.asdict(jitter),
+                                              "n_codes": len(labels) * jitter.codes_per_label})
     print(f"{args.out}: fitted on {len(labels)} labels ({n_pos} positive) from {len(scenes)} scenes")
     return 0
 
