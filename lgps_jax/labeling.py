@@ -117,17 +117,17 @@ class LabelingView:
         # proposes, the second marks what it proposed.
         self.click(event.xdata, event.ydata)
         if event.button == 3 or event.dblclick:
-            self._reported(self.mark, event.button == 1)
+            self._mark_or_say(event.button == 1)
 
     def _on_key(self, event):
         if event.key in ("p", "n"):
-            self._reported(self.mark, event.key == "p")
+            self._mark_or_say(event.key == "p")
         elif event.key in ("tab", "right"):
             self.next()
 
-    def _reported(self, fn, *args):
+    def _mark_or_say(self, positive: bool) -> None:
         try:
-            return fn(*args)
+            self.mark(positive)
         except ValueError as e:  # a duplicate or nothing selected: say so on the figure, keep going
             self.ax.set_title(str(e).replace(f"{self.store}: ", "")[:120], fontsize=8)
             self.ax.figure.canvas.draw_idle()
