@@ -353,7 +353,8 @@ def build_parser() -> argparse.ArgumentParser:
     gp.add_selection_argument(p)  # stored with the model
     label_jitter.add_arguments(p)
     _add_fill_holes(p)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of the fit's inducing-point order and of the label copies (default %(default)s)")
     p.set_defaults(run=cmd_fit)
 
     p = sub.add_parser("select", help="choose and draw the grasp the expert would choose on a new scene",
@@ -368,7 +369,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "ROOT/NN/pcdXXXXr.png of a Cornell-layout folder that has them)")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
     _add_fill_holes(p)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of the candidates' angle jitter and of tie-breaking (default %(default)s)")
     p.set_defaults(run=cmd_select)
 
     p = sub.add_parser("candidates", help="draw a scene's grasp candidates and a grid of their patches",
@@ -384,7 +386,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--patch-size", type=int, default=64, help="patch side in pixels (default: %(default)s)")
     p.add_argument("--scale", type=float, default=2.0, help="image pixels per patch pixel (default: %(default)s)")
     p.add_argument("--out", default=None, help="PNG to write (default: <scene>_candidates.png)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="seed of the candidates' angle jitter (default %(default)s)")
     p.set_defaults(run=cmd_candidates)
 
     # These two hand every argument, --help included, to the parser of what they run.

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import importlib.util
 import json
@@ -71,6 +72,12 @@ def test_every_command_has_help(capsys):
     with pytest.raises(SystemExit) as e:
         cli.main([])
     assert e.value.code == 2
+    # Every option of every own command says what it does (sweep and demo hand theirs on).
+    commands = next(a for a in cli.build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    undocumented = [f"{name} {'/'.join(action.option_strings) or action.dest}"
+                    for name, parser in commands.choices.items() if parser.add_help
+                    for action in parser._actions if not action.help]
+    assert not undocumented
 
 
 def test_label_appends_and_reports_bad_input(fitted, scene_files, tmp_path, capsys):
