@@ -73,8 +73,8 @@ def test_notebook_executes(path, request, monkeypatch):
         monkeypatch.setenv("LGPS_SHARED", str(request.getfixturevalue("cornell_root").parents[1]))
     monkeypatch.setenv("MPLBACKEND", "Agg")
     book = nbformat.read(path, as_version=4)
-    if path.stem in CHECKS:
-        book.cells.append(nbformat.v4.new_code_cell(CHECKS[path.stem]))
+    assert path.stem in CHECKS, f"{path.name}: say in CHECKS what it must compute"
+    book.cells.append(nbformat.v4.new_code_cell(CHECKS[path.stem]))
     NotebookClient(book, timeout=300, kernel_name="python3", resources={"metadata": {"path": str(path.parent)}}).execute()
     errors = [o for c in book.cells if c.cell_type == "code" for o in c.outputs if o.output_type == "error"]
     assert not errors
