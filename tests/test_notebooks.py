@@ -37,7 +37,10 @@ if DEFAULT_VAE.is_file():
 for name, tr in traces.items():
     queries = tr.n_labels - 2 * tr.corrections  # a correction is two labels, a query one
     assert np.all(np.diff(tr.corrections, axis=1) >= 0) and np.all(np.diff(queries, axis=1) >= 0)
-    assert np.all(queries == 0) if name == "corrections" else np.all(np.diff(queries, axis=1) <= 1)
+    if name == "corrections":
+        assert np.all(queries == 0)
+    else:  # at most one query per scene
+        assert np.all(np.diff(queries, axis=1) <= 1)
     assert np.array_equal(tr.accepted.sum(1) + tr.corrections[:, -1], (streams >= 0).sum(1))
     still = np.diff(tr.n_labels, axis=1) == 0  # no new label, no refit: the score stays
     assert np.array_equal(np.diff(tr.test_score, axis=1)[still], np.zeros(still.sum()))
