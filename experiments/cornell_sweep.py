@@ -16,6 +16,10 @@ Writes under ``experiments/results/``: ``cornell_sweep.json`` ({method: {budget:
 scores}}} + timings, device, versions), ``cornell_predictions.jsonl`` (one line per method, budget,
 replicate and test scene: exactly the grasp that was scored) and ``cornell_sweep.png``.
 
+``--implicit-negatives 10`` also trains every fit on the implicit negatives of its draw
+(``lgps_jax.implicit_negatives``; a ``--problem`` file stays the labels' problem, they are added
+when it runs).
+
 ``--methods LGPS,LGPS-quadratic --loop all`` also runs LGPS with ``GPConfig.elbo_predictive =
 "quadratic"`` (the ELBO's marginals without gpjax's wide triangular solve), so that the two forms'
 speed and choices compare in one process, on the same fits' keys.
@@ -38,10 +42,12 @@ from experiments._common import (REPO, experiment_encoder, finish_percent_plot, 
 from lgps_jax import gp, label_jitter
 from lgps_jax.choices import field_choices
 from lgps_jax.encoding import encode_problem
+from lgps_jax.implicit_negatives import ImplicitNegatives
 from lgps_jax.logreg import LogRegConfig
 from lgps_jax.select import DEFAULT_VAE
 from lgps_jax.stall import restart_on_cpu_stall
-from lgps_jax.sweep import ALL, lgps_method, load_problem, logreg_method, random_method, run_loop, run_sweep, save_problem
+from lgps_jax.sweep import (ALL, lgps_method, load_problem, logreg_method, random_method, run_loop, run_sweep, save_problem,
+                            with_implicit_negatives)
 
 PAPER = {"LGPS (paper, full Cornell)": [(16, 66.0), (68, 76.0), (80, 80.0), (344, 89.5)],
          "GR-ConvNet (paper)": [(68, 55.0)], "GG-CNN (paper)": [(68, 49.0)], "random (paper)": [(0, 29.0)]}
@@ -168,6 +174,9 @@ def main(argv=None, prog: str | None = None):
     ap.add_argument("--out", default=str(REPO / "experiments" / "results"))
     ap.add_argument("--tag", default="cornell")
     label_jitter.add_arguments(ap)
+    ap.add_argument("--implicit-negatives", type=int, default=0, metavar="N",
+                    help="also train on N implicit negatives per positive of each view with two or more "
+                         "labelled positives (lgps_jax.implicit_negatives; default 0: off)")
     args = ap.parse_args(argv)
     gp_config = gp.GPConfig(steps=args.gp_steps, num_inducing=args.inducing, hyperparameters=args.hyperparameters,
                             kernel=args.kernel, lengthscale=args.lengthscale, selection=args.selection)
@@ -192,6 +201,10 @@ def main(argv=None, prog: str | None = None):
             with np.load(args.save_problem) as f:
                 arrays = dict(f)
             np.savez_compressed(args.save_problem, scene_ids=np.array(scene_ids), **arrays)
+    if args.implicit_negatives:
+        implicit = ImplicitNegatives(per_positive=args.implicit_negatives, seed=args.seed)
+        problem = with_implicit_negatives(problem, implicit)
+        info["implicit_negatives"] = dataclasses.asdict(implicit)
     summary, timings, results = {}, {}, {}
     for name, method in methods.items():
         # Timed calls include compilation (one program for the sweep, one for the loop's single fit);

@@ -169,12 +169,26 @@ def cmd_fit(args) -> int:
     encoder = load_encoder(vae)
     config = gp.GPConfig(steps=args.steps, num_inducing=args.inducing, selection=args.selection)
     jitter = label_jitter.from_arguments(args)
+    implicit, candidates = None, None
+    if args.implicit_negatives:
+        from lgps_jax.candidates import generate
+        from lgps_jax.implicit_negatives import ImplicitNegatives
+
+        implicit = ImplicitNegatives(per_positive=args.implicit_negatives, seed=args.seed)
+        candidates = []
+        for scene, path in zip(scenes, grouped):
+            try:
+                candidates.append(generate(scene.rgb, scene.depth, _candidate_config(args.backgrounds, Path(path)),
+                                           seed=args.seed))
+            except NoObjectError as e:
+                raise CommandError(f"--implicit-negatives: no candidates on {path}: {e}") from None
     model = fit_model(encoder, scenes, [g for g, _ in grouped.values()], [p for _, p in grouped.values()], config,
-                      args.seed, jitter)
+                      args.seed, jitter, implicit, candidates)
     n_pos = sum(label.positive for label in labels)
     save_model(args.out, model, vae, config, {"store": str(Path(args.store).resolve()), "scenes": len(scenes),
                                               "positives": n_pos, "negatives": len(labels) - n_pos,
                                               "label_jitter": dataclasses.asdict(jitter),
+                                              "implicit_negatives": dataclasses.asdict(implicit) if implicit else None,
                                               "n_codes": len(labels) * jitter.codes_per_label})
     print(f"{args.out}: fitted on {len(labels)} labels ({n_pos} positive) from {len(scenes)} scenes")
     return 0
@@ -352,9 +366,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--inducing", type=int, default=gp.GPConfig.num_inducing, help="inducing points (default %(default)s)")
     gp.add_selection_argument(p)  # stored with the model
     label_jitter.add_arguments(p)
+    p.add_argument("--implicit-negatives", type=int, default=0, metavar="N",
+                   help="also train on N of each scene's candidates per positive label that its positives pass "
+                        "over, on scenes with two or more positive labels (lgps_jax.implicit_negatives; default 0: off)")
+    p.add_argument("--backgrounds", default=None,
+                   help="empty-table images for the candidates of --implicit-negatives (default as for `lgps select`)")
     _add_fill_holes(p)
     p.add_argument("--seed", type=int, default=0,
-                   help="seed of the fit's inducing-point order and of the label copies (default %(default)s)")
+                   help="seed of the fit's inducing-point order, of the label copies and of the implicit "
+                        "negatives' candidates and draw (default %(default)s)")
     p.set_defaults(run=cmd_fit)
 
     p = sub.add_parser("select", help="choose and draw the grasp the expert would choose on a new scene",

@@ -20,6 +20,7 @@ from lgps_jax import gp
 from lgps_jax.candidates import CandidateConfig, generate
 from lgps_jax.data.scene import Scene
 from lgps_jax.geometry import DEFAULT_HEIGHT, closing_axis
+from lgps_jax.implicit_negatives import ImplicitNegatives, matches_each, negatives
 from lgps_jax.label_jitter import LabelJitter, jitter_grasps
 from lgps_jax.patches import PatchConfig, extract_patches, make_image7
 from lgps_jax.vae import VAEConfig, encode
@@ -173,11 +174,15 @@ def fit_model(
     gp_config: gp.GPConfig = gp.GPConfig(),
     seed: int = 0,
     jitter: LabelJitter = LabelJitter(),
+    implicit: ImplicitNegatives | None = None,
+    candidates: list[np.ndarray] | None = None,
 ) -> LGPSModel:
     """Fits LGPS to labels given per scene: ``grasps[i] (K_i, 5)``, ``is_positive[i] (K_i,)`` bool.
 
     Labels become training points the way candidates do: rectangle -> grasp -> patch -> code; with
     ``jitter``, each label's copies (``lgps_jax.label_jitter``) too, with its class and opening.
+    With ``implicit``, a scene's candidates ``candidates[i] (C_i, 3)`` (the generator's) that its
+    positive labels pass over train as negatives too (``lgps_jax.implicit_negatives``).
     With no label at all the model is the prior: ``select`` then picks a random candidate.
     """
     if not (len(scenes) == len(grasps) == len(is_positive)):
@@ -185,6 +190,10 @@ def fit_model(
             f"fit_model: {len(scenes)} scenes, {len(grasps)} grasp arrays and {len(is_positive)} label "
             "arrays; expected one of each per scene"
         )
+    if implicit is not None and (candidates is None or len(candidates) != len(scenes)):
+        raise ValueError(f"fit_model: implicit negatives need one candidate array per scene; got "
+                         f"{None if candidates is None else len(candidates)} for {len(scenes)} scenes")
+    rng = np.random.default_rng(implicit.seed) if implicit else None
     used, copies, labels = [], [], []
     for i, (scene, g, y) in enumerate(zip(scenes, grasps, is_positive)):
         g, y = np.asarray(g, np.float32).reshape(-1, 5), np.asarray(y, bool).reshape(-1)
@@ -192,10 +201,19 @@ def fit_model(
             raise ValueError(f"fit_model: scene {scene.scene_id} has {len(g)} grasps but {len(y)} labels")
         if len(g) == 0:
             continue
-        c = jitter_grasps(g, dataclasses.replace(jitter, seed=jitter.seed + i))  # other draws per scene
+        c = jitter_grasps(g, dataclasses.replace(jitter, seed=jitter.seed + i)).reshape(-1, 5)  # other draws per scene
+        c_labels = np.repeat(y.astype(np.float32), len(c) // len(g))
+        if implicit is not None and y.sum() >= implicit.min_positives:
+            poses = np.asarray(candidates[i], np.float32).reshape(-1, 3)
+            matches = np.asarray(matches_each(jnp.asarray(poses), jnp.asarray(g[y])))
+            picked = poses[negatives(poses, np.ones(len(poses), bool), g[y], np.ones(int(y.sum()), bool), matches, rng,
+                                     implicit)]
+            # Opening 0: a negative's opening plays no part (the regressor trains on positives).
+            c = np.concatenate([c, np.c_[picked, np.zeros(len(picked)), np.full(len(picked), DEFAULT_HEIGHT)]])
+            c_labels = np.concatenate([c_labels, np.zeros(len(picked), np.float32)])
         used.append(scene)
-        copies.append(c.reshape(-1, 5))
-        labels.append(np.repeat(y.astype(np.float32), c.shape[1]))
+        copies.append(c.astype(np.float32))
+        labels.append(c_labels)
     if copies:
         codes = np.concatenate(encode_scene_grasps(encoder, used, copies))
         openings, targets = np.concatenate(copies)[:, 3], np.concatenate(labels)

@@ -23,6 +23,7 @@ import numpy as np
 from lgps_jax import gp
 from lgps_jax.data.split import draw_label_sets, label_pool, object_split
 from lgps_jax.geometry import DEFAULT_HEIGHT
+from lgps_jax.implicit_negatives import ImplicitNegatives, matches_each, negatives
 from lgps_jax.logreg import LogRegConfig, fit_logreg, predict_logreg
 from lgps_jax.metrics import rectangle_match
 from lgps_jax.select import choose
@@ -142,6 +143,60 @@ def with_label_copies(problem: SweepProblem, copy_codes) -> SweepProblem:
         label_y=np.repeat(problem.label_y, k), label_openings=np.repeat(problem.label_openings, k),
         label_scene=np.repeat(problem.label_scene, k), label_index=index.reshape(*index.shape[:2], -1),
         label_mask=np.repeat(problem.label_mask, k, axis=-1),
+    )
+
+
+def with_implicit_negatives(problem: SweepProblem, config: ImplicitNegatives = ImplicitNegatives()) -> SweepProblem:
+    """The same sweep where every fit also trains on its drawn positives' implicit negatives.
+
+    Every candidate of every scene becomes a label row (class 0; scene ``s``'s candidate ``c`` is row
+    ``L + s * C + c``, after the problem's ``L`` rows), and each (budget, replicate) draw gains the
+    implicit negatives of its views (``lgps_jax.implicit_negatives.negatives``, its own seeded draw). The
+    opening regressor trains on positives only, so the rows' openings play no part. Budgets still
+    count labels. Works on a problem with label copies too: each scene's positive rows are its
+    positives in order, each repeated for its copies (``lgps_jax.sweep.with_label_copies``).
+    """
+    s_count, c_count = problem.cand_mask.shape
+    n_rows = len(problem.label_codes)
+    positive_of = np.full(n_rows, -1)  # row -> index of its label among its scene's positives
+    for s in range(s_count):
+        own = np.nonzero((problem.label_scene == s) & (problem.label_y > 0.5))[0]
+        k = int(problem.positives_mask[s].sum())
+        if len(own) == 0:
+            continue
+        if k == 0 or len(own) % k:
+            raise ValueError(f"with_implicit_negatives: scene {s} has {len(own)} positive label rows for {k} "
+                             "positives; expected a whole number of rows per positive (label_pool's order)")
+        positive_of[own] = np.arange(len(own)) // (len(own) // k)
+    matches = [np.asarray(matches_each(jnp.asarray(problem.cand_poses[s]), jnp.asarray(problem.positives[s])))
+               for s in range(s_count)]
+    b_count, r_count = problem.label_index.shape[:2]
+    rows = [[None] * r_count for _ in range(b_count)]
+    for b in range(b_count):
+        for r in range(r_count):
+            drawn = problem.label_index[b, r][problem.label_mask[b, r]]
+            labelled = np.zeros(problem.positives_mask.shape, bool)
+            positive = drawn[positive_of[drawn] >= 0]
+            labelled[problem.label_scene[positive], positive_of[positive]] = True
+            rng = np.random.default_rng((config.seed, b, r))
+            extra = [n_rows + s * c_count + negatives(problem.cand_poses[s], problem.cand_mask[s], problem.positives[s],
+                                                      labelled[s], matches[s], rng, config)
+                     for s in np.nonzero(labelled.sum(axis=1) >= config.min_positives)[0]]
+            rows[b][r] = np.concatenate([drawn, *extra]).astype(problem.label_index.dtype)
+    width = max(len(x) for row in rows for x in row)
+    index = np.zeros((b_count, r_count, width), problem.label_index.dtype)
+    mask = np.zeros((b_count, r_count, width), bool)
+    for b in range(b_count):
+        for r in range(r_count):
+            index[b, r, : len(rows[b][r])], mask[b, r, : len(rows[b][r])] = rows[b][r], True
+    n_cand = s_count * c_count
+    return dataclasses.replace(
+        problem,
+        label_codes=np.concatenate([problem.label_codes, problem.cand_codes.reshape(n_cand, -1)]),
+        label_y=np.concatenate([problem.label_y, np.zeros(n_cand, problem.label_y.dtype)]),
+        label_openings=np.concatenate([problem.label_openings, np.zeros(n_cand, problem.label_openings.dtype)]),
+        label_scene=np.concatenate([problem.label_scene, np.repeat(np.arange(s_count), c_count)]),
+        label_index=index, label_mask=mask,
     )
 
 

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import tifffile
 
-from lgps_jax import cli
+from lgps_jax import cli, gp
 from lgps_jax.candidates import CandidateConfig, cornell_background_dir, generate
 from lgps_jax.label_jitter import LabelJitter
 from lgps_jax.labels import read_labels
@@ -130,6 +130,24 @@ def test_fit_defaults_to_the_committed_vae_as_load_encoder_does(fitted, vae, tmp
     (model, meta), (reference, _) = cli.load_model(out), cli.load_model(model_path)
     assert meta["vae"] == str(Path(vae).resolve())
     np.testing.assert_array_equal(model.opening.codes, reference.opening.codes)
+
+
+def test_fit_with_implicit_negatives_trains_on_them_and_records_them(fitted, vae, tmp_path, capsys):
+    store, model_path = fitted
+    out = tmp_path / "implicit.msgpack"
+    args = ["fit", store, "--vae", vae, "--out", out, "--steps", 30, "--inducing", 8, "--implicit-negatives", 3]
+    code, _, err = run(args, capsys)
+    assert code == 0, err
+    (model, meta), (plain, _) = cli.load_model(out), cli.load_model(model_path)
+    assert meta["implicit_negatives"] == {"per_positive": 3, "min_distance": 20.0, "min_positives": 2, "seed": 0}
+    # The scene's two positives pass over some of its candidates: the classifier changes, the
+    # opening regressor (positives only) does not.
+    np.testing.assert_array_equal(model.opening.codes, plain.opening.codes)
+    assert float(model.opening.log_mean) == float(plain.opening.log_mean)
+    probe = plain.opening.codes
+    assert np.abs(np.asarray(gp.predict(model.classifier, probe)[0] - gp.predict(plain.classifier, probe)[0])).max() > 1e-3
+    code, _, err = run(args + ["--backgrounds", tmp_path / "nowhere"], capsys)
+    assert code == 1 and "nowhere: folder not found" in err and "Traceback" not in err
 
 
 def test_fit_errors(fitted, vae, tmp_path, capsys):

@@ -111,3 +111,33 @@ def test_fit_model_pads_labels_to_a_power_of_two_and_fits_as_unpadded(scenes, en
     unpadded = gp.fit(codes, y[0].astype(np.float32), np.ones(len(codes), bool), jax.random.key(0), config)
     query = encoder(make_image7(scenes[1].rgb, scenes[1].depth, encoder.patch_config), jnp.asarray(scenes[1].positives))
     np.testing.assert_allclose(gp.predict(model.classifier, query)[0], gp.predict(unpadded, query)[0], atol=1e-4)
+
+
+def test_fit_model_trains_on_the_implicit_negatives_of_scenes_with_two_positives(scenes, encoder):
+    from lgps_jax.implicit_negatives import ImplicitNegatives, draw, matches_each, qualifying
+
+    config, alone, implicit = gp.GPConfig(num_inducing=16, steps=30), LabelJitter.off(), ImplicitNegatives(per_positive=2)
+    train = scenes[0]
+    grasps = np.concatenate([train.positives[:3], train.negatives[:1]])
+    y = np.r_[np.ones(3, bool), False]
+    rng = np.random.default_rng(1)
+    poses = np.c_[rng.uniform(200, 440, 40), rng.uniform(150, 330, 40), rng.uniform(-1.5, 1.5, 40)].astype(np.float32)
+    poses[:3] = train.positives[:3, :3]  # on the positives: never negatives
+    model = fit_model(encoder, [train], [grasps], [y], config, jitter=alone, implicit=implicit, candidates=[poses])
+    # The same fit by hand: the labels' codes, then the drawn candidates' codes as negatives.
+    passed = qualifying(poses, np.ones(40, bool), grasps[:3], np.ones(3, bool),
+                        np.asarray(matches_each(jnp.asarray(poses), jnp.asarray(grasps[:3]))), implicit)
+    picked = draw(passed, 3, np.random.default_rng(implicit.seed), implicit)
+    assert len(picked) == 6 and not set(picked.tolist()) & {0, 1, 2}
+    image7 = make_image7(train.rgb, train.depth, encoder.patch_config)
+    codes = encoder(image7, jnp.asarray(np.concatenate([grasps[:, :3], poses[picked]])))
+    by_hand = gp.fit(codes, np.r_[y, np.zeros(6)].astype(np.float32), np.ones(10, bool), jax.random.key(0), config)
+    query = encoder(make_image7(scenes[1].rgb, scenes[1].depth, encoder.patch_config), jnp.asarray(scenes[1].positives))
+    np.testing.assert_allclose(gp.predict(model.classifier, query)[0], gp.predict(by_hand, query)[0], atol=1e-4)
+    # One positive says nothing about the scene's other candidates: the plain fit.
+    one = [grasps[2:]], [y[2:]]
+    np.testing.assert_array_equal(
+        gp.predict(fit_model(encoder, [train], *one, config, jitter=alone, implicit=implicit, candidates=[poses]).classifier, query)[0],
+        gp.predict(fit_model(encoder, [train], *one, config, jitter=alone).classifier, query)[0])
+    with pytest.raises(ValueError, match="one candidate array per scene; got None for 1 scenes"):
+        fit_model(encoder, [train], [grasps], [y], config, implicit=implicit)
