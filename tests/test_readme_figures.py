@@ -74,8 +74,11 @@ def test_cornell_tables_match_the_committed_sweeps(document):
     tables = _tables("| method | 0 | 10 | 20 | 40 | 80 | 160 | 320 | all", DOCUMENTS[document])
     assert len(tables) == 2  # the LGPS sweep and the baselines
     summaries = [json.loads((RESULTS / f).read_text()) for f in ("cornell_sweep.json", "baselines_sweep.json")]
-    # LGPS, Ours-LR and random in both tables; Ours-CNN, GG-CNN and GR-ConvNet in the second.
-    assert _check(tables, summaries, _cell) == (3 + 6) * 8
+    implicit = json.loads((RESULTS / "cornell_implicit_sweep.json").read_text())
+    summaries.append({"LGPS + implicit negatives (opt-in)": implicit["LGPS"]})
+    # LGPS, Ours-LR and random in both tables; the implicit negatives' row in the first; Ours-CNN,
+    # GG-CNN and GR-ConvNet in the second.
+    assert _check(tables, summaries, _cell) == (3 + 1 + 6) * 8
 
 
 @pytest.mark.parametrize("document", DOCUMENTS)
