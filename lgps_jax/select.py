@@ -204,7 +204,10 @@ def fit_model(
         c = jitter_grasps(g, dataclasses.replace(jitter, seed=jitter.seed + i)).reshape(-1, 5)  # other draws per scene
         c_labels = np.repeat(y.astype(np.float32), len(c) // len(g))
         if implicit is not None and y.sum() >= implicit.min_positives:
-            poses = np.asarray(candidates[i], np.float32).reshape(-1, 3)
+            poses = np.asarray(candidates[i], np.float32)
+            if poses.ndim != 2 or poses.shape[1] != 3:
+                raise ValueError(f"fit_model: the candidates of scene {scene.scene_id} have shape {poses.shape}; "
+                                 "expected (C, 3) poses x, y, theta")
             matches = np.asarray(matches_each(jnp.asarray(poses), jnp.asarray(g[y])))
             picked = poses[negatives(poses, np.ones(len(poses), bool), g[y], np.ones(int(y.sum()), bool), matches, rng,
                                      implicit)]

@@ -149,6 +149,8 @@ def test_the_headline_table_is_the_committed_results():
     }
     for row, cell in expected.items():
         assert shown[row] == cell or shown[row].startswith(cell + ","), f"README at a glance, {row}: {shown[row]!r}"
+    implicit = load("cornell_full_implicit_sweep.json")["LGPS"]["340"]["mean"]
+    assert shown["Cornell, LGPS @340 labels"].endswith(f", {implicit:.1f} % with the opt-in implicit negatives")
     ratios = ", ".join(f"{t['corrections_ratio']:.2f}" for t in online.values())
     assert f"**missed** ({ratios})" in dict((r[0], r[3]) for r in table[1:])[
         "online: labels to the offline 80 % level, corrections vs random"]

@@ -141,3 +141,5 @@ def test_fit_model_trains_on_the_implicit_negatives_of_scenes_with_two_positives
         gp.predict(fit_model(encoder, [train], *one, config, jitter=alone).classifier, query)[0])
     with pytest.raises(ValueError, match="one candidate array per scene; got None for 1 scenes"):
         fit_model(encoder, [train], [grasps], [y], config, implicit=implicit)
+    with pytest.raises(ValueError, match=r"candidates of scene pcd0100 have shape \(40, 2\); expected \(C, 3\)"):
+        fit_model(encoder, [train], [grasps], [y], config, implicit=implicit, candidates=[poses[:, :2]])
