@@ -208,9 +208,10 @@ def fit_model(
             if poses.ndim != 2 or poses.shape[1] != 3:
                 raise ValueError(f"fit_model: the candidates of scene {scene.scene_id} have shape {poses.shape}; "
                                  "expected (C, 3) poses x, y, theta")
-            matches = np.asarray(matches_each(jnp.asarray(poses), jnp.asarray(g[y])))
-            picked = poses[negatives(poses, np.ones(len(poses), bool), g[y], np.ones(int(y.sum()), bool), matches, rng,
-                                     implicit)]
+            # Padded as select pads them: the metric compiles once per doubling of the count, not per scene (~1 s each).
+            padded, valid = (np.asarray(a) for a in padded_candidates(poses))
+            matches = np.asarray(matches_each(jnp.asarray(padded), jnp.asarray(g[y])))
+            picked = padded[negatives(padded, valid, g[y], np.ones(int(y.sum()), bool), matches, rng, implicit)]
             # Opening 0: a negative's opening plays no part (the regressor trains on positives).
             c = np.concatenate([c, np.c_[picked, np.zeros(len(picked)), np.full(len(picked), DEFAULT_HEIGHT)]])
             c_labels = np.concatenate([c_labels, np.zeros(len(picked), np.float32)])
