@@ -12,7 +12,10 @@ import json
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
+
+from experiments._common import sign_test_p
 
 REPO = Path(__file__).resolve().parents[1]
 README = (REPO / "README.md").read_text()
@@ -359,3 +362,36 @@ def test_the_mjx_precision_comparison_is_quoted():
             f"{round(h['outcome_agreement'] * 256)} outcomes, and keeps the arm within "
             f"{h['max_abs_qpos_diff_arm']:.4f} rad against {d['max_abs_qpos_diff_arm']:.4f}") in results
     assert h["outcome_agreement"] == d["outcome_agreement"]
+
+
+FRESH = RESULTS / "implicit_negatives" / "fresh_splits"  # split seeds 30-59, with and without them
+
+
+def _short_p(p: float) -> str:
+    """A p-value as the documents write small ones: 6e-5, not 6e-05."""
+    mantissa, exponent = f"{p:.0e}".split("e")
+    return f"{mantissa}e{int(exponent)}"
+
+
+def test_the_implicit_negatives_fresh_splits_are_quoted():
+    seeds, budgets = (30, 35, 40, 45, 50, 55), ("10", "20", "40", "80", "160", "320", "all")
+    off, on = (np.array([[json.loads((FRESH / f"s{s}_n{n}_sweep.json").read_text())["LGPS"][b]["mean"] for b in budgets]
+                         for s in seeds]) for n in (0, 10))
+    paired = [json.loads((FRESH / f"paired_s{s}.json").read_text())["methods"]["LGPS"] for s in seeds]
+
+    def counts(keep):
+        return tuple(sum(p["per_budget"][b][k] for p in paired for b in keep) for k in ("gained", "lost"))
+
+    few, many = counts(budgets[:3]), counts(budgets[3:])
+    gained, lost = (sum(p[k] for p in paired) for k in ("gained", "lost"))
+    readme, results = FLAT["README.md"], FLAT["experiments/RESULTS.md"]
+    assert f"it scores {on.mean():.1f} % against {off.mean():.1f} % over budgets 10 ... all" in readme
+    assert (f"and {on[:, 5].mean():.1f} / {on[:, 6].mean():.1f} % against {off[:, 5].mean():.1f} / "
+            f"{off[:, 6].mean():.1f} % at 320 / all labels") in readme
+    assert f"paired, {many[0]} choices gained and {many[1]} lost from 80 labels on, {few[0]} / {few[1]} below" in readme
+    groups = " / ".join(f"{v:.1f}" for v in on.mean(1)) + " % against " + " / ".join(f"{v:.1f}" for v in off.mean(1))
+    assert f"Mean over budgets 10 ... all: {on.mean():.1f} % against {off.mean():.1f} %. Per group: {groups} %" in results
+    assert (f"Paired: {gained} choices gained and {lost} lost (p = {_short_p(sign_test_p(gained, lost))}; per group "
+            + ", ".join(f"{p['gained']} / {p['lost']}" for p in paired)) in results
+    assert (f"Up to 40 labels {few[0]} / {few[1]} (p = {sign_test_p(*few):.2f}), from 80 labels on "
+            f"{many[0]} / {many[1]} (p = {_short_p(sign_test_p(*many))})") in results
