@@ -9,6 +9,11 @@
 #       train_vae.py flags, e.g. "--clip-norm 10000")
 #   JOB=bench-select bash experiments/device_job.sh
 #       experiments/bench_select.py's per-scene stage timings on the GPU -> bench/bench_select_gpu.{json,png}
+#   JOB=encoder-precision bash experiments/device_job.sh
+#       experiments/encoder_precision.py (the encoder's codes at the GPU's default precision and at full
+#       float32, against the CPU's codes of the same pack: first, on the CPU, `python -m
+#       experiments.encoder_precision --pack .carry/cornell01.npz --cache .carry/cornell_candidates.npz
+#       --save-codes .carry/encoder_precision_cpu_codes.npz`) -> bench/encoder_precision_gpu.json
 #   JOB=bench-physics bash experiments/device_job.sh
 #       experiments/bench_physics.py (MJX vs C MuJoCo, 256 grasps) -> bench/bench_physics_both.{json,png};
 #       .carry from `python -m experiments.pack_device --physics` (MuJoCo wheels and the Panda).
@@ -23,7 +28,7 @@
 # by the card; the steps and early stop are baselines_sweep.py's defaults (the committed sweep's protocol).
 set -u
 t0=$(date +%s)
-: "${OUT:?results folder}" "${JOB:?sim-vae, baselines, bench-select or bench-physics}"
+: "${OUT:?results folder}" "${JOB:?sim-vae, baselines, bench-select, encoder-precision or bench-physics}"
 res=$(mktemp -d)
 # Whatever ends the job, what it wrote so far comes back.
 trap 'tar czf "$OUT/results.tar.gz" -C "$res" .' EXIT
@@ -67,10 +72,14 @@ print('bfloat16' if r >= 1.2 else 'float32')" "$res/bench/baselines_bench_gpu.js
     python -m experiments.bench_select --pack .carry/cornell01.npz --cache .carry/cornell_candidates.npz \
       --out "$res/bench" 2>&1 | tail -14
     echo "bench-select rc ${PIPESTATUS[0]} after $(( $(date +%s) - t0 )) s on $gpu" ;;
+  encoder-precision)
+    python -m experiments.encoder_precision --pack .carry/cornell01.npz --cache .carry/cornell_candidates.npz \
+      --reference .carry/encoder_precision_cpu_codes.npz --out "$res/bench" 2>&1 | tail -2
+    echo "encoder-precision rc ${PIPESTATUS[0]} after $(( $(date +%s) - t0 )) s on $gpu" ;;
   bench-physics)
     python -m pip install -q --no-deps .carry/physics_wheels/*.whl || exit 3
     mkdir -p /tmp/menagerie && tar xJf .carry/panda.tar.xz -C /tmp/menagerie || exit 3
     MENAGERIE_ROOT=/tmp/menagerie python -m experiments.bench_physics --backend both --out "$res/bench" 2>&1 | tail -8
     echo "bench-physics rc ${PIPESTATUS[0]} after $(( $(date +%s) - t0 )) s on $gpu" ;;
-  *) echo "JOB=$JOB: expected sim-vae, baselines, bench-select or bench-physics" >&2; exit 2 ;;
+  *) echo "JOB=$JOB: expected sim-vae, baselines, bench-select, encoder-precision or bench-physics" >&2; exit 2 ;;
 esac
