@@ -395,3 +395,23 @@ def test_the_implicit_negatives_fresh_splits_are_quoted():
             + ", ".join(f"{p['gained']} / {p['lost']}" for p in paired)) in results
     assert (f"Up to 40 labels {few[0]} / {few[1]} (p = {sign_test_p(*few):.2f}), from 80 labels on "
             f"{many[0]} / {many[1]} (p = {_short_p(sign_test_p(*many))})") in results
+
+
+def test_the_encoder_precision_check_is_quoted():
+    gpu = json.loads((RESULTS / "gpu" / "encoder_precision_gpu.json").read_text())
+    cpu = json.loads((RESULTS / "encoder_precision_cpu.json").read_text())
+    assert gpu["scenes"] == cpu["scenes"] and gpu["codes"] == cpu["codes"]
+    assert cpu["default_vs_highest"]["max_row_distance"] == 0.0  # the CPU computes float32 in full
+    card, tf32, full = _card(gpu["_meta"]), gpu["default_vs_highest"], gpu["highest_vs_reference"]
+    assert (f"moves a candidate's code by at most {tf32['max_row_distance']:.4f}, where two candidates' codes lie "
+            f"{gpu['mean_pairwise_distance']:.1f} apart on average (`python -m experiments.encoder_precision`, {card})"
+            ) in FLAT["README.md"]
+    results = FLAT["experiments/RESULTS.md"]
+    assert (f"On the {gpu['codes']:,} candidates of {len(gpu['scenes'])} Cornell scenes (every 13th) TF32 moves a code "
+            f"value by at most {tf32['max_abs']:.4f} (RMS {tf32['rms']:.5f}), and a candidate's code by at most "
+            f"{tf32['max_row_distance']:.4f} (median {tf32['median_row_distance']:.4f}). Two candidates' codes lie "
+            f"{gpu['mean_pairwise_distance']:.1f} apart on average") in results
+    assert f"At full float32 the {card}'s codes are the CPU's to within {full['max_abs']:.6f}" in results
+    seconds = gpu["seconds"]
+    assert (f"take {1e3 * seconds['default']:.1f} ms to encode in TF32 and {1e3 * seconds['highest']:.1f} ms in full "
+            f"float32 ({seconds['highest'] / seconds['default']:.2f}x)") in results
