@@ -54,6 +54,15 @@ def difference(codes: np.ndarray, reference: np.ndarray) -> dict:
             "max_row_distance": float(rows.max()), "median_row_distance": float(np.median(rows))}
 
 
+def mean_pairwise_distance(codes: np.ndarray) -> float:
+    """The mean Euclidean distance between two different rows of ``codes (N, D)``, from their Gram
+    matrix in float64 (an ``(N, N, D)`` difference array would take gigabytes for a few thousand)."""
+    z = np.asarray(codes, np.float64)
+    sq = (z**2).sum(-1)
+    distances = np.sqrt(np.maximum(sq[:, None] + sq[None] - 2.0 * z @ z.T, 0.0))
+    return float(distances[np.triu_indices(len(z), 1)].mean())
+
+
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--root", default=str(REPO.parent / "shared" / "data" / "cornell"))
@@ -73,10 +82,9 @@ def main(argv=None) -> dict:
     encoder = load_encoder(args.vae)
     codes, seconds = zip(*(codes_at(encoder, scenes, candidates, p) for p in PRECISIONS))
     codes, seconds = dict(zip(PRECISIONS, codes)), dict(zip(PRECISIONS, seconds))
-    pairwise = np.sqrt(((codes["highest"][:, None] - codes["highest"][None]) ** 2).sum(-1))
     result = {
         "scenes": [s.scene_id for s in scenes], "codes": int(len(codes["default"])),
-        "mean_pairwise_distance": float(pairwise[np.triu_indices(len(pairwise), 1)].mean()),
+        "mean_pairwise_distance": mean_pairwise_distance(codes["highest"]),
         "default_vs_highest": difference(codes["default"], codes["highest"]),
         "seconds": seconds,
     }
