@@ -368,7 +368,8 @@ def build_parser() -> argparse.ArgumentParser:
     label_jitter.add_arguments(p)
     p.add_argument("--implicit-negatives", type=int, default=0, metavar="N",
                    help="also train on N of each scene's candidates per positive label that its positives pass "
-                        "over, on scenes with two or more positive labels (lgps_jax.implicit_negatives; default 0: off)")
+                        "over, on scenes with two or more positive labels; measured with 10, it pays from about 80 "
+                        "labels (lgps_jax.implicit_negatives; default 0: off)")
     p.add_argument("--backgrounds", default=None,
                    help="empty-table images for the candidates of --implicit-negatives (default as for `lgps select`)")
     _add_fill_holes(p)
