@@ -415,3 +415,17 @@ def test_the_encoder_precision_check_is_quoted():
     seconds = gpu["seconds"]
     assert (f"take {1e3 * seconds['default']:.1f} ms to encode in TF32 and {1e3 * seconds['highest']:.1f} ms in full "
             f"float32 ({seconds['highest'] / seconds['default']:.2f}x)") in results
+
+
+def test_the_online_miss_on_cornell_is_explained_with_its_figures():
+    run = json.loads((RESULTS / "online.json").read_text())
+
+    def score(mode: str, labels: int) -> float:
+        curve = run[mode]
+        return curve["score_mean"][curve["labels"].index(labels)]
+
+    level = run["_meta"]["target_80"]["level"]
+    assert (f"would need the first correction (one negative, one positive) to score {level:.1f} %. It scores "
+            f"{score('corrections', 2):.1f} %, where random labels themselves score "
+            f"{score('offline (random labels)', 2):.1f} % with 2 labels and {score('offline (random labels)', 4):.1f} % "
+            f"with 4") in FLAT["README.md"]
