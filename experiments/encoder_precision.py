@@ -26,9 +26,11 @@ from pathlib import Path
 import lgps_jax  # noqa: F401  (sets XLA_FLAGS before jax starts)
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from experiments._common import REPO, load_scenes, machine_info, scene_candidates
+from lgps_jax.gp import mean_pair_distance
 from lgps_jax.select import DEFAULT_VAE, encode_scene_grasps, load_encoder
 
 PRECISIONS = ("default", "highest")
@@ -54,15 +56,6 @@ def difference(codes: np.ndarray, reference: np.ndarray) -> dict:
             "max_row_distance": float(rows.max()), "median_row_distance": float(np.median(rows))}
 
 
-def mean_pairwise_distance(codes: np.ndarray) -> float:
-    """The mean Euclidean distance between two different rows of ``codes (N, D)``, from their Gram
-    matrix in float64 (an ``(N, N, D)`` difference array would take gigabytes for a few thousand)."""
-    z = np.asarray(codes, np.float64)
-    sq = (z**2).sum(-1)
-    distances = np.sqrt(np.maximum(sq[:, None] + sq[None] - 2.0 * z @ z.T, 0.0))
-    return float(distances[np.triu_indices(len(z), 1)].mean())
-
-
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--root", default=str(REPO.parent / "shared" / "data" / "cornell"))
@@ -84,7 +77,9 @@ def main(argv=None) -> dict:
     codes, seconds = dict(zip(PRECISIONS, codes)), dict(zip(PRECISIONS, seconds))
     result = {
         "scenes": [s.scene_id for s in scenes], "codes": int(len(codes["default"])),
-        "mean_pairwise_distance": mean_pairwise_distance(codes["highest"]),
+        # The distance the GP's starting lengthscale is a multiple of (lgps_jax.gp.heuristic_kernel).
+        "mean_pairwise_distance": float(mean_pair_distance(jnp.asarray(codes["highest"]),
+                                                           jnp.ones(len(codes["highest"]), bool))),
         "default_vs_highest": difference(codes["default"], codes["highest"]),
         "seconds": seconds,
     }

@@ -7,7 +7,7 @@ import types
 import numpy as np
 import pytest
 
-from experiments.encoder_precision import codes_at, difference, mean_pairwise_distance
+from experiments.encoder_precision import codes_at, difference
 from lgps_jax.patches import PatchConfig
 from lgps_jax.select import Encoder
 from lgps_jax.vae import VAEConfig, init_vae
@@ -40,11 +40,3 @@ def test_the_check_encodes_every_candidate_and_measures_the_gap():
     with pytest.raises(ValueError, match=r"codes are \(74, 4\) and the reference \(75, 4\); expected the same scenes"):
         difference(default[:-1], default)
 
-
-def test_the_mean_pairwise_distance_is_over_distinct_pairs():
-    corners = np.array([[0.0, 0.0], [3.0, 0.0], [0.0, 4.0]], np.float32)  # distances 3, 4 and 5
-    assert mean_pairwise_distance(corners) == pytest.approx(4.0)
-    rng = np.random.default_rng(1)
-    z = rng.normal(size=(50, 32)).astype(np.float32)
-    direct = np.sqrt(((z[:, None] - z[None]) ** 2).sum(-1))[np.triu_indices(50, 1)].mean()
-    assert mean_pairwise_distance(z) == pytest.approx(direct, rel=1e-6)
