@@ -49,13 +49,15 @@ SMOOTH_RAD = 0.3
 
 
 def gp_outputs_method(config: gp.GPConfig = gp.GPConfig()):
-    """LGPS's fits (``lgps_jax.sweep.lgps_method``) returning ``(M, 3)`` probability, mean, sd per candidate."""
+    """LGPS's fits (``lgps_jax.sweep.lgps_method``) returning ``(M, 4)`` per candidate: probability,
+    mean, sd, and the key LGPS chooses by (``gp.selection_scores`` under ``config``)."""
 
     def method(codes, labels, openings, mask, test_codes, key):
         classifier = gp.fit(codes, labels, mask, key, config)
         opening = gp.fit_opening(codes, openings, mask & (labels > 0.5), classifier.q.model.prior.kernel, config)
         prob, mean, variance = gp.predict(classifier, test_codes)
-        return jnp.stack([prob, mean, jnp.sqrt(variance)], axis=-1), gp.predict_opening(opening, test_codes)
+        chosen_by = gp.selection_key(prob, mean, variance, classifier.positives, config)
+        return jnp.stack([prob, mean, jnp.sqrt(variance), chosen_by], axis=-1), gp.predict_opening(opening, test_codes)
 
     return method
 
@@ -86,7 +88,7 @@ def nearest_positive(problem) -> np.ndarray:
 
 
 def rules(problem, outputs) -> dict[str, np.ndarray]:
-    """Every rule's ``(B, R, T, C)`` scores from ``outputs (B, R, T, C, 3)`` (probability, mean, sd)."""
+    """Every rule's ``(B, R, T, C)`` scores from ``outputs (B, R, T, C, 4)`` (:func:`gp_outputs_method`'s)."""
     prob, mean, sd = outputs[..., 0], outputs[..., 1], outputs[..., 2]
     poses = problem.cand_poses[problem.test_scenes]
     valid = problem.cand_mask[problem.test_scenes]

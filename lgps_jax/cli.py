@@ -191,6 +191,9 @@ def cmd_fit(args) -> int:
                                               "implicit_negatives": dataclasses.asdict(implicit) if implicit else None,
                                               "n_codes": len(labels) * jitter.codes_per_label})
     print(f"{args.out}: fitted on {len(labels)} labels ({n_pos} positive) from {len(scenes)} scenes")
+    if n_pos == 0:
+        print("no positive label: `lgps select` chooses a random candidate until the store has one "
+              "(lgps_jax.gp.selection_key)", file=sys.stderr)
     return 0
 
 

@@ -139,9 +139,12 @@ class GPConfig:
 
 
 class PreferenceGP(eqx.Module):
-    """A fitted classifier: the whitened variational family, its kernel and q(u) included."""
+    """A fitted classifier: the whitened variational family, its kernel and q(u) included, and how
+    many positive training codes (labels, with their copies) it was fitted on: :func:`selection_key`
+    needs to know whether there was one."""
 
     q: gpx.variational_families.WhitenedVariationalGaussian
+    positives: jax.Array  # () int32
 
 
 class OpeningGP(eqx.Module):
@@ -306,7 +309,12 @@ def fit(codes, labels, labels_mask, key, config: GPConfig = GPConfig()) -> Prefe
         return (optax.apply_updates(p, updates), state), value
 
     (params, _), _ = jax.lax.scan(step, (params, optimizer.init(params)), None, length=config.steps)
-    return PreferenceGP(q=eqx.combine(params, static))
+    return PreferenceGP(q=eqx.combine(params, static), positives=positive_count(labels, labels_mask))
+
+
+def positive_count(labels, labels_mask) -> jax.Array:
+    """``()`` int32: how many of the masked-in labels ``(N,)`` are positive."""
+    return jnp.sum(jnp.asarray(labels_mask, bool) & (jnp.asarray(labels) > 0.5), dtype=jnp.int32)
 
 
 @partial(jax.jit, static_argnames="config")
@@ -371,20 +379,26 @@ def predict(model: PreferenceGP, codes: jax.Array) -> tuple[jax.Array, jax.Array
     return prob, mean, variance
 
 
-def selection_key(prob: jax.Array, mean: jax.Array, variance: jax.Array, config: GPConfig = GPConfig()) -> jax.Array:
+def selection_key(prob: jax.Array, mean: jax.Array, variance: jax.Array, positives: jax.Array,
+                  config: GPConfig = GPConfig()) -> jax.Array:
     """The key ``(M,)`` by which the best candidate is chosen (``config.selection``), from
-    :func:`predict`'s ``(M,)`` outputs, for callers that have them already.
+    :func:`predict`'s ``(M,)`` outputs of a model fitted on ``positives`` positive codes
+    (``PreferenceGP.positives``), for callers that have them already.
 
-    Without labels every code gets the same key, so the choice is uniformly random.
+    Without a positive label (or any label) every code gets the same key, so the choice is
+    uniformly random. Such a model can say only what to avoid: the bound is then surest of the
+    candidates most like the negatives, and the highest probability falls on outliers of the code
+    space. Fitted on 1-16 negative Cornell labels alone, the bound chose right on 16-23 % of the test
+    scenes and the probability on 26-32 %, where a random candidate is right on 36 %
+    (``experiments/results/negatives_only.json``).
     """
-    if config.selection == "probability":
-        return prob
-    return mean - config.lcb_sd * jnp.sqrt(variance)  # "lcb": GPConfig admits no other rule
+    key = prob if config.selection == "probability" else mean - config.lcb_sd * jnp.sqrt(variance)
+    return jnp.where(positives > 0, key, 0.0)
 
 
 def selection_scores(model: PreferenceGP, codes: jax.Array, config: GPConfig = GPConfig()) -> jax.Array:
     """:func:`selection_key` of the codes ``(M, D)``: ``(M,)``."""
-    return selection_key(*predict(model, codes), config)
+    return selection_key(*predict(model, codes), model.positives, config)
 
 
 def add_selection_argument(parser: argparse.ArgumentParser, default: str = GPConfig.selection) -> None:

@@ -106,7 +106,7 @@ def prior_model(codes, labels_mask, config: gp.GPConfig = gp.GPConfig()) -> gp.P
     q = gpx.variational_families.WhitenedVariationalGaussian(
         model=prior * gpx.likelihoods.Bernoulli(),
         inducing_inputs=_inducing(codes, labels_mask, config.num_inducing))
-    return gp.PreferenceGP(q=q)
+    return gp.PreferenceGP(q=q, positives=jnp.zeros((), jnp.int32))
 
 
 @partial(jax.jit, static_argnames="config")
@@ -143,7 +143,7 @@ def refit(model: gp.PreferenceGP, codes, labels, labels_mask, config: gp.GPConfi
 
     # A traced trip count: one compiled refit serves every number of steps.
     params, _ = jax.lax.fori_loop(0, steps, step, (params, optimizer.init(params)))
-    return gp.PreferenceGP(q=eqx.combine(params, static))
+    return gp.PreferenceGP(q=eqx.combine(params, static), positives=gp.positive_count(labels, labels_mask))
 
 
 def bald(latent_mean, latent_variance):
@@ -233,11 +233,12 @@ def _test_score(classifier, opening, p, tests, key, config: gp.GPConfig):
     return jnp.mean(jax.vmap(rectangle_match)(grasps, p["positives"][tests], p["positives_mask"][tests]))
 
 
-def stream_choice(prob, mean, variance, valid, key, config: OnlineConfig) -> jax.Array:
+def stream_choice(prob, mean, variance, positives, valid, key, config: OnlineConfig) -> jax.Array:
     """Index of the candidate executed on a stream scene: the best of ``valid (M,)`` by
-    ``config.stream_selection`` over ``gp.predict``'s ``(M,)`` outputs, ties at random."""
+    ``config.stream_selection`` over ``gp.predict``'s ``(M,)`` outputs of a model fitted on
+    ``positives`` positive codes (``gp.PreferenceGP.positives``), ties at random."""
     rule = dataclasses.replace(config.gp, selection=config.stream_selection)
-    return choose(gp.selection_key(prob, mean, variance, rule), valid, key)
+    return choose(gp.selection_key(prob, mean, variance, positives, rule), valid, key)
 
 
 def _session(p, stream, tests, key, modes, config: OnlineConfig):
@@ -273,7 +274,7 @@ def _session(p, stream, tests, key, modes, config: OnlineConfig):
         widths = gp.predict_opening(opening, codes)
         grasps = jnp.concatenate([p["cand_poses"][s], widths[:, None], jnp.full((codes.shape[0], 1), DEFAULT_HEIGHT)], 1)
         right = jax.vmap(rectangle_match, in_axes=(0, None, None))(grasps, p["positives"][s], p["positives_mask"][s])
-        index = stream_choice(prob, mean, var, valid, k_choose, config)
+        index = stream_choice(prob, mean, var, model.positives, valid, k_choose, config)
         wrong = live & ~right[index]
         before = count
         buf, count = push(buf, count, wrong, codes[index], 0.0, widths[index])

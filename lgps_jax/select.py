@@ -118,7 +118,7 @@ def choose_from_codes(model: LGPSModel, codes: jax.Array, depth: jax.Array, cand
                       valid: jax.Array, key: jax.Array):
     """The GP query of ``select_arrays`` on the candidates' codes ``(N, D)``: the same returns."""
     scores, mean, variance = gp.predict(model.classifier, codes)
-    index = choose(gp.selection_key(scores, mean, variance, model.gp_config), valid, key)
+    index = choose(gp.selection_key(scores, mean, variance, model.classifier.positives, model.gp_config), valid, key)
     width = gp.predict_opening(model.opening, codes[index][None])[0]
     grasp = jnp.concatenate([candidates[index], jnp.stack([width, jnp.asarray(DEFAULT_HEIGHT, width.dtype)])])
     return grasp, grasp_height(depth, grasp), index, scores

@@ -150,6 +150,20 @@ def test_fit_with_implicit_negatives_trains_on_them_and_records_them(fitted, vae
     assert code == 1 and "nowhere: folder not found" in err and "Traceback" not in err
 
 
+def test_fit_on_negatives_alone_says_select_will_choose_at_random(fitted, scene_files, vae, tmp_path, capsys):
+    store = tmp_path / "negatives.jsonl"
+    for i, (x, y) in enumerate([(300, 200), (350, 280)]):
+        assert cli.main(["label", str(store), "--scene", str(scene_files / "pcd0100r.png"), "--grasp", str(x), str(y),
+                         str(0.3 * i), "35", "--negative"]) == 0
+    out = tmp_path / "negatives.msgpack"
+    code, stdout, err = run(["fit", store, "--vae", vae, "--out", out, "--steps", 30, "--inducing", 8], capsys)
+    assert code == 0 and "(0 positive)" in stdout
+    assert "no positive label: `lgps select` chooses a random candidate" in err
+    assert int(cli.load_model(out)[0].classifier.positives) == 0
+    # The fixture's model: 2 positive labels, each trained with its copies.
+    assert int(cli.load_model(fitted[1])[0].classifier.positives) == 2 * LabelJitter().codes_per_label
+
+
 def test_fit_errors(fitted, vae, tmp_path, capsys):
     store, _ = fitted
     out = tmp_path / "m.msgpack"

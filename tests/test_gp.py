@@ -233,10 +233,32 @@ def test_one_class_label_sets(label):
     model = gp.fit(x[:5], jnp.full(5, label), jnp.ones(5, bool), jax.random.key(0), CONFIG)
     p_near, p_far = gp.predict(model, near)[0], gp.predict(model, far)[0]
     assert bool(jnp.all(jnp.isfinite(p_near)))
-    if label == 1.0:  # all positive: prefer what looks like the positives
+    assert int(model.positives) == (5 if label == 1.0 else 0)
+    if label == 1.0:  # all positive: prefer what looks like the positives, under either rule
         assert float(p_near.min()) > float(p_far.max())
-    else:  # all negative: avoid what looks like the negatives
+        for rule in gp.SELECTION_RULES:
+            key = gp.selection_scores(model, jnp.concatenate([near, far]), dataclasses.replace(CONFIG, selection=rule))
+            assert float(key[:5].min()) > float(key[5:].max())
+    else:  # all negative: avoid what looks like the negatives (the choice itself is random: below)
         assert float(p_near.max()) < float(p_far.min())
+
+
+def test_without_a_positive_label_the_choice_is_random():
+    x, _ = _toy()
+    mask = jnp.arange(30) < 5
+    negatives = gp.fit(x, jnp.zeros(30).at[10].set(1.0), mask, jax.random.key(0), CONFIG)  # the positive is padding
+    mixed = gp.fit(x, jnp.zeros(30).at[3].set(1.0), mask, jax.random.key(0), CONFIG)
+    assert (int(negatives.positives), int(mixed.positives)) == (0, 1)
+    xt = x[5:] + 0.5
+    prob, mean, var = gp.predict(negatives, xt)
+    # Fitted on negatives alone, the bound would choose a candidate like them: the least likely to be chosen.
+    lcb = mean - 2.0 * jnp.sqrt(var)
+    assert float(prob[jnp.argmax(lcb)]) < float(jnp.median(prob))
+    for rule in gp.SELECTION_RULES:
+        config = dataclasses.replace(CONFIG, selection=rule)
+        assert len(np.unique(np.asarray(gp.selection_scores(negatives, xt, config)))) == 1
+    prob, mean, var = gp.predict(mixed, xt)
+    np.testing.assert_allclose(gp.selection_scores(mixed, xt, CONFIG), mean - 2.0 * jnp.sqrt(var), rtol=1e-6)
 
 
 def test_duplicate_and_single_labels():

@@ -166,10 +166,10 @@ def test_the_stream_executes_by_its_own_rule_not_the_test_rule(stream_selection)
     # Candidate 0: likely positive but uncertain; 1: a little less likely, nearly certain; 2: invalid.
     prob, mean, var = jnp.array([0.9, 0.6, 1.0]), jnp.array([3.0, 0.5, 9.0]), jnp.array([4.0, 0.01, 0.0])
     valid = jnp.array([True, True, False])
-    assert gp.selection_key(prob, mean, var, gp.GPConfig(selection="lcb"))[:2].argmax() == 1
+    assert gp.selection_key(prob, mean, var, 1, gp.GPConfig(selection="lcb"))[:2].argmax() == 1
     for test_rule in gp.SELECTION_RULES:
         config = online.OnlineConfig(gp=gp.GPConfig(selection=test_rule), stream_selection=stream_selection)
-        index = online.stream_choice(prob, mean, var, valid, jax.random.key(0), config)
+        index = online.stream_choice(prob, mean, var, 1, valid, jax.random.key(0), config)
         assert int(index) == {"probability": 0, "lcb": 1}[stream_selection]
 
 

@@ -429,3 +429,49 @@ def test_the_online_miss_on_cornell_is_explained_with_its_figures():
             f"{score('corrections', 2):.1f} %, where random labels themselves score "
             f"{score('offline (random labels)', 2):.1f} % with 2 labels and {score('offline (random labels)', 4):.1f} % "
             f"with 4") in FLAT["README.md"]
+
+
+def test_the_negatives_only_comparison_is_quoted():
+    from lgps_jax import gp
+
+    rules = json.loads((RESULTS / "negatives_only.json").read_text())["rules"]
+    means = {rule: [v["mean"] for v in by_size.values()] for rule, by_size in rules.items()}
+    # Without a positive LGPS chooses at random: its score is the random candidate's for every K.
+    np.testing.assert_allclose(means["LGPS"], means["random"], atol=1e-9)
+    span = {r: f"{min(m):.1f}-{max(m):.1f} %" for r, m in means.items()}
+    listed = {r: " / ".join(f"{x:.1f}" for x in m) for r, m in means.items()}
+    random = means["random"][0]
+    assert (f"bound's choice is right on {span['lcb 2']} of the test scenes and the highest probability's on "
+            f"{span['probability']}; a random candidate is right on {random:.1f} %") in FLAT["README.md"]
+    assert (f"bound's choice is right on {listed['lcb 2']} % of the test scenes, the highest probability's on "
+            f"{listed['probability']} % and the highest mean's on {span['latent mean']}, where a random candidate "
+            f"is right on {random:.1f} %") in FLAT["experiments/RESULTS.md"]
+    rounded = {r: f"{min(means[r]):.0f}-{max(means[r]):.0f} %" for r in ("lcb 2", "probability")}
+    assert (f"the bound chose right on {rounded['lcb 2']} of the test scenes and the probability on "
+            f"{rounded['probability']}, where a random candidate is right on {random:.0f} %"
+            ) in " ".join(gp.selection_key.__doc__.split())
+
+
+def test_the_online_runs_are_quoted():
+    runs = {name: json.loads((RESULTS / f"{name}.json").read_text()) for name in ("online", "online_sim")}
+    readme = FLAT["README.md"]
+
+    def end(run, mode):
+        scores = np.asarray(run[mode]["final_score"])
+        return f"{scores.mean():.1f} +- {scores.std():.1f} %"
+
+    cornell, sim = runs["online"], runs["online_sim"]
+    assert (f"At the end of the stream corrections score {end(cornell, 'corrections')} with "
+            f"{min(cornell['corrections']['final_labels'])}-{max(cornell['corrections']['final_labels'])} labels") in readme
+    bald = cornell["corrections + active (BALD)"]
+    early = [bald["score_mean"][bald["labels"].index(k)] for k in (1, 2, 3)]
+    assert f"to {min(early):.1f}-{max(early):.1f} % (against the code before" in readme
+    target = sim["_meta"]["target_80"]
+    assert (f"the level is {target['level']:.1f} %. Random labels reach it after {target['offline_labels']:.0f} labels, "
+            f"corrections after {target['corrections']:.0f} (ratio {target['corrections_ratio']:.2f}), corrections + "
+            f"BALD after {target['corrections + active (BALD)']:.0f}. Corrections end at {end(sim, 'corrections')[:-2]}"
+            ) in readme
+    record = FLAT["experiments/RESULTS.md"]
+    assert (f"corrections + BALD {end(cornell, 'corrections + active (BALD)')} with "
+            f"{min(bald['final_labels'])}-{max(bald['final_labels'])} labels") in record
+    assert f"corrections + BALD {end(sim, 'corrections + active (BALD)')} with" in record
