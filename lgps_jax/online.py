@@ -26,7 +26,8 @@ Acquisition: BALD (Houlsby et al. 2011), the mutual information between the labe
 function, in its closed form for a probit likelihood. Predictive entropy is largest wherever the
 probability is near 1/2, also where the GP is *confident* that the answer is a coin flip (Cornell
 labels near-identical grasps both ways); BALD subtracts that expected aleatoric entropy and asks
-only where a label would change the model.
+only where a label would change the model. Ties, as before the first label, where every candidate
+is as uncertain as the next, are broken at random (:func:`query_choice`).
 """
 
 from __future__ import annotations
@@ -241,6 +242,13 @@ def stream_choice(prob, mean, variance, positives, valid, key, config: OnlineCon
     return choose(gp.selection_key(prob, mean, variance, positives, rule), valid, key)
 
 
+def query_choice(mean, variance, valid, key) -> jax.Array:
+    """Index of the candidate an active session asks about: the valid one of ``valid (M,)`` of
+    highest :func:`bald` from the latent moments ``(M,)``, ties at random (before the first label
+    every candidate is as uncertain as the next, and the generator's order is no preference)."""
+    return choose(bald(mean, variance), valid, key)
+
+
 def _session(p, stream, tests, key, modes, config: OnlineConfig):
     """One session over ``stream (S,)`` scene indices (-1 = skip), scored on ``tests (T,)``.
 
@@ -290,7 +298,8 @@ def _session(p, stream, tests, key, modes, config: OnlineConfig):
         pos_width = jnp.where(shown.any(), width, pos_width)
         buf, count = push(buf, count, wrong & p["positives_mask"][s].any(), pos_code, 1.0, pos_width)
         ask_valid = valid & (jnp.arange(codes.shape[0]) != index)
-        ask = jnp.argmax(jnp.where(ask_valid, bald(mean, var), -jnp.inf))
+        # Its own key, folded in, so the draws of the other modes stay what they were.
+        ask = query_choice(mean, var, ask_valid, jax.random.fold_in(k, 1))
         buf, count = push(buf, count, modes["active"] & live & ask_valid.any(), codes[ask], right[ask].astype(jnp.float32),
                           widths[ask])
 

@@ -183,7 +183,7 @@ def fit_model(
     ``jitter``, each label's copies (``lgps_jax.label_jitter``) too, with its class and opening.
     With ``implicit``, a scene's candidates ``candidates[i] (C_i, 3)`` (the generator's) that its
     positive labels pass over train as negatives too (``lgps_jax.implicit_negatives``).
-    With no label at all the model is the prior: ``select`` then picks a random candidate.
+    With no positive label (or no label at all) ``select`` picks a random candidate (``gp.selection_key``).
     """
     if not (len(scenes) == len(grasps) == len(is_positive)):
         raise ValueError(

@@ -88,6 +88,15 @@ def test_bald_matches_monte_carlo_mutual_information():
     assert bool(jnp.all(jnp.diff(grid) > 0))
 
 
+def test_the_query_is_the_most_uncertain_valid_candidate_ties_at_random():
+    valid = jnp.arange(10) != 3
+    variance = jnp.asarray([0.1, 0.5, 0.2, 9.0, 3.0, 0.1, 0.1, 0.1, 0.1, 0.1])
+    assert int(online.query_choice(jnp.zeros(10), variance, valid, jax.random.key(0))) == 4  # 3 is not valid
+    # Before the first label every candidate is as uncertain as the next: not always the generator's first.
+    picks = {int(online.query_choice(jnp.zeros(10), jnp.ones(10), valid, jax.random.key(i))) for i in range(40)}
+    assert len(picks) >= 6 and 3 not in picks
+
+
 def _toy_problem(s=18, c=8, d=3, seed=0):
     """Scenes whose good candidates are those with code[0] > 0.3; candidates sit 50 px apart."""
     rng = np.random.default_rng(seed)

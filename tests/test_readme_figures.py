@@ -464,8 +464,15 @@ def test_the_online_runs_are_quoted():
     assert (f"At the end of the stream corrections score {end(cornell, 'corrections')} with "
             f"{min(cornell['corrections']['final_labels'])}-{max(cornell['corrections']['final_labels'])} labels") in readme
     bald = cornell["corrections + active (BALD)"]
-    early = [bald["score_mean"][bald["labels"].index(k)] for k in (1, 2, 3)]
-    assert f"to {min(early):.1f}-{max(early):.1f} % (against the code before" in readme
+
+    def early(run):  # the BALD curve at 1-10 labels
+        curve = run["corrections + active (BALD)"]
+        values = [curve["score_mean"][curve["labels"].index(k)] for k in (1, 2, 3, 4, 6, 8, 10)]
+        return f"{min(values):.1f}-{max(values):.1f} %"
+
+    assert (f"to {early(cornell)} on Cornell and from 30.7-71.4 % to {early(sim)} on the simulated set; it reaches "
+            f"the level after {cornell['_meta']['target_80']['corrections + active (BALD)']:.0f} labels instead of "
+            f"14 and after {sim['_meta']['target_80']['corrections + active (BALD)']:.0f} instead of 24") in readme
     target = sim["_meta"]["target_80"]
     assert (f"the level is {target['level']:.1f} %. Random labels reach it after {target['offline_labels']:.0f} labels, "
             f"corrections after {target['corrections']:.0f} (ratio {target['corrections_ratio']:.2f}), corrections + "
