@@ -80,7 +80,12 @@ def load_model(path, vae: str | Path | None = None):
         return {"classifier": classifier,
                 "opening": gp.fit_opening(codes, jax.numpy.zeros(n), mask, classifier.q.model.prior.kernel, config)}
 
-    tree, meta = checkpoint.load(path, MODEL_KIND, jax.eval_shape(shapes))
+    try:
+        tree, meta = checkpoint.load(path, MODEL_KIND, jax.eval_shape(shapes))
+    except CheckpointError as e:
+        # A model file is a cache of a fit: one of an older lgps_jax is refitted, not converted.
+        raise CheckpointError(f"{e}; fit the model again with `lgps fit` (model files of other lgps_jax "
+                              "versions are not converted)") from None
     tree = jax.tree.map(jax.numpy.asarray, tree)
     return LGPSModel(encoder=encoder, classifier=tree["classifier"], opening=tree["opening"], gp_config=config), meta
 

@@ -253,6 +253,16 @@ def test_select_errors(fitted, scene_files, tmp_path, capsys):
     assert code == 1 and f"fitted on {TINY.latent_dim}-dimensional codes" in err
     assert f"encodes {wider.latent_dim}" in err
     assert "Traceback" not in err
+    # A model file of an older lgps_jax (its classifier without the count of positives) is refused, with the remedy.
+    from flax import serialization
+
+    payload = serialization.msgpack_restore(model.read_bytes())
+    del payload["tree"]["['classifier'].positives"]
+    older = tmp_path / "older.msgpack"
+    older.write_bytes(serialization.msgpack_serialize(payload))
+    code, _, err = run(["select", rgb, depth, "--model", older], capsys)
+    assert code == 1 and "missing [\"['classifier'].positives\"]" in err and "fit the model again with `lgps fit`" in err
+    assert "Traceback" not in err
 
 
 def test_candidates_draws_the_generator_output(cornell_root, tmp_path, capsys):
