@@ -220,7 +220,12 @@ def main(argv=None) -> dict:
     (out / f"{tag}.json").write_text(json.dumps(payload, indent=1))
     plot(payload, out / f"{tag}.png")
     for name, r in results.items():
-        print(f"{name:30s} labels {r['labels'][-1]:6.1f}  final {r['score_mean'][-1]:5.1f} +- {r['score_std'][-1]:4.1f}%")
+        line = f"{name:30s} at {r['labels'][-1]:5.0f} labels {r['score_mean'][-1]:5.1f} +- {r['score_std'][-1]:4.1f} %"
+        if "final_score" in r:  # a session's stream ends at its own label count, past the curve's last point
+            end = np.asarray(r["final_score"])
+            line += (f" | stream's end {end.mean():5.1f} +- {end.std():4.1f} % with {min(r['final_labels'])}-"
+                     f"{max(r['final_labels'])} labels")
+        print(line)
     print("80% level:", json.dumps(target), "| timings:", json.dumps({k: round(v, 1) for k, v in timings.items()}))
     return payload
 

@@ -246,6 +246,13 @@ def test_online_experiment_on_a_simulated_dataset(sim_root, tmp_path, capsys):
         r = saved[mode]
         np.testing.assert_array_equal(r["final_labels"], 2 * np.asarray(r["final_corrections"]) + queries)
         assert r["labels"][-1] == min(r["final_labels"])
+    # The printout tells the curve's last point (every replicate) from the streams' ends (final_score).
+    printed = capsys.readouterr().out
+    for mode in ("corrections", "corrections + active (BALD)"):
+        r, end = saved[mode], np.asarray(saved[mode]["final_score"])
+        assert (f"{mode:30s} at {r['labels'][-1]:5.0f} labels {r['score_mean'][-1]:5.1f} +- {r['score_std'][-1]:4.1f} % "
+                f"| stream's end {end.mean():5.1f} +- {end.std():4.1f} % with {min(r['final_labels'])}-"
+                f"{max(r['final_labels'])} labels") in printed
     assert saved["offline (random labels)"]["labels"][-1] > 3 * 4  # "all": every label of the 3 pool scenes
     # --replot redraws the PNG from the JSON alone; a file it did not write is refused by name.
     (out / "online_sim.png").unlink()
