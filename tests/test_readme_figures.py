@@ -472,7 +472,8 @@ def test_the_online_runs_are_quoted():
 
     assert (f"to {early(cornell)} on Cornell and from 30.7-71.4 % to {early(sim)} on the simulated set; it reaches "
             f"the level after {cornell['_meta']['target_80']['corrections + active (BALD)']:.0f} labels instead of "
-            f"14 and after {sim['_meta']['target_80']['corrections + active (BALD)']:.0f} instead of 24") in readme
+            f"14 on Cornell and after {sim['_meta']['target_80']['corrections + active (BALD)']:.0f} instead of 24"
+            ) in readme
     target = sim["_meta"]["target_80"]
     assert (f"the level is {target['level']:.1f} %. Random labels reach it after {target['offline_labels']:.0f} labels, "
             f"corrections after {target['corrections']:.0f} (ratio {target['corrections_ratio']:.2f}), corrections + "
