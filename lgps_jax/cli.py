@@ -219,10 +219,12 @@ def cmd_select(args) -> int:
     generator = _candidate_config(args.backgrounds, scene.path)
     sel = select(scene, model, generator, seed=args.seed)
     x, y, theta, width, height = (float(v) for v in sel.grasp)
+    # gp.selection_key's rule: without a positive label every candidate ties.
+    chosen_by = model.gp_config.selection if int(model.classifier.positives) > 0 else "random"
     result = {"image": str(args.image), "x": x, "y": y, "theta": theta, "opening": width, "height": height,
               "z": sel.z, "score": float(sel.scores[sel.index]), "candidate": sel.index,
-              "n_candidates": int(len(sel.candidates)), "backgrounds": generator.background_dir,
-              "model": str(args.model)}
+              "n_candidates": int(len(sel.candidates)), "chosen_by": chosen_by,
+              "backgrounds": generator.background_dir, "model": str(args.model)}
     out = Path(args.out) if args.out else Path(f"{scene.scene_id}_selection.png")
     _draw_selection(scene.rgb, sel, out)
     result["figure"] = str(out)
@@ -230,7 +232,8 @@ def cmd_select(args) -> int:
         print(json.dumps(result))
     else:
         print(f"grasp x={x:.1f} y={y:.1f} theta={theta:.3f} rad opening={width:.1f} px height={height:.0f} px "
-              f"z={sel.z:.3f} (score {result['score']:.3f}, candidate {sel.index} of {len(sel.candidates)}"
+              f"z={sel.z:.3f} (score {result['score']:.3f}, candidate {sel.index} of {len(sel.candidates)}, "
+              f"{'at random: the model has no positive label' if chosen_by == 'random' else 'by ' + chosen_by}"
               f"{', MOG2 cue from ' + generator.background_dir if generator.background_dir else ''}); drawn in {out}")
     return 0
 
@@ -396,7 +399,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--backgrounds", default=None,
                    help="folder of empty-table images, the MOG2 cue (default: ROOT/backgrounds when the image is "
                         "ROOT/NN/pcdXXXXr.png of a Cornell-layout folder that has them)")
-    p.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    p.add_argument("--json", action="store_true", help="print the result as one JSON object (grasp, z, score, "
+                   "candidate, n_candidates, chosen_by: the rule, or random without a positive label)")
     _add_fill_holes(p)
     p.add_argument("--seed", type=int, default=0,
                    help="seed of the candidates' angle jitter and of tie-breaking (default %(default)s)")

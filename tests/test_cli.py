@@ -160,6 +160,11 @@ def test_fit_on_negatives_alone_says_select_will_choose_at_random(fitted, scene_
     assert code == 0 and "(0 positive)" in stdout
     assert "no positive label: `lgps select` chooses a random candidate" in err
     assert int(cli.load_model(out)[0].classifier.positives) == 0
+    rgb, depth = scene_files / "pcd0101r.png", scene_files / "pcd0101d.tiff"
+    code, stdout, err = run(["select", rgb, depth, "--model", out, "--json", "--out", tmp_path / "n.png"], capsys)
+    assert code == 0 and json.loads(stdout)["chosen_by"] == "random", err
+    code, stdout, _ = run(["select", rgb, depth, "--model", out, "--out", tmp_path / "n.png"], capsys)
+    assert "at random: the model has no positive label" in stdout
     # The fixture's model: 2 positive labels, each trained with its copies.
     assert int(cli.load_model(fitted[1])[0].classifier.positives) == 2 * LabelJitter().codes_per_label
 
@@ -194,9 +199,10 @@ def test_select_prints_json_and_draws(fitted, scene_files, tmp_path, capsys):
     assert result["opening"] == pytest.approx(35.0, abs=1.0)  # the positives' opening
     assert png.stat().st_size > 10_000
     assert result["backgrounds"] is None  # a scratch folder, no Cornell layout around it: no MOG2 cue
+    assert result["chosen_by"] == "lcb"  # the model has positives: the default rule
     code, out, _ = run(["select", scene_files / "pcd0101r.png", scene_files / "pcd0101d.tiff", "--model", model,
                         "--out", png], capsys)
-    assert code == 0 and out.startswith("grasp x=") and "MOG2" not in out
+    assert code == 0 and out.startswith("grasp x=") and "MOG2" not in out and ", by lcb)" in out
 
 
 def test_select_finds_the_empty_table_images_of_a_cornell_folder(fitted, cornell_root, tmp_path, capsys):
