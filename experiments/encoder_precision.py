@@ -29,7 +29,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from experiments._common import REPO, load_scenes, machine_info, scene_candidates
+from experiments._common import DEFAULT_CORNELL, REPO, load_scenes, machine_info, scene_candidates
 from lgps_jax.gp import mean_pair_distance
 from lgps_jax.select import DEFAULT_VAE, encode_scene_grasps, load_encoder
 
@@ -58,7 +58,7 @@ def difference(codes: np.ndarray, reference: np.ndarray) -> dict:
 
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--root", default=str(REPO.parent / "shared" / "data" / "cornell"))
+    ap.add_argument("--root", default=str(DEFAULT_CORNELL))
     ap.add_argument("--pack", default=None)
     ap.add_argument("--cache", default=str(REPO / "experiments" / "cache" / "cornell_candidates.npz"))
     ap.add_argument("--vae", default=str(DEFAULT_VAE))

@@ -212,6 +212,7 @@ def _depth_next_to(rgb_path: str) -> Path:
 
 
 def cmd_select(args) -> int:
+    from lgps_jax import gp
     from lgps_jax.select import select
 
     scene = _read_scene(args.image, args.depth, args.fill_depth_holes)
@@ -219,8 +220,7 @@ def cmd_select(args) -> int:
     generator = _candidate_config(args.backgrounds, scene.path)
     sel = select(scene, model, generator, seed=args.seed)
     x, y, theta, width, height = (float(v) for v in sel.grasp)
-    # gp.selection_key's rule: without a positive label every candidate ties.
-    chosen_by = model.gp_config.selection if int(model.classifier.positives) > 0 else "random"
+    chosen_by = gp.chosen_by(model.classifier, model.gp_config)
     result = {"image": str(args.image), "x": x, "y": y, "theta": theta, "opening": width, "height": height,
               "z": sel.z, "score": float(sel.scores[sel.index]), "candidate": sel.index,
               "n_candidates": int(len(sel.candidates)), "chosen_by": chosen_by,

@@ -396,6 +396,12 @@ def selection_key(prob: jax.Array, mean: jax.Array, variance: jax.Array, positiv
     return jnp.where(positives > 0, key, 0.0)
 
 
+def chosen_by(model: PreferenceGP, config: GPConfig = GPConfig()) -> str:
+    """How :func:`selection_key` chooses for ``model``: ``config.selection``, or ``"random"`` when it
+    was fitted on no positive code (every candidate then ties)."""
+    return config.selection if int(model.positives) > 0 else "random"
+
+
 def selection_scores(model: PreferenceGP, codes: jax.Array, config: GPConfig = GPConfig()) -> jax.Array:
     """:func:`selection_key` of the codes ``(M, D)``: ``(M,)``."""
     return selection_key(*predict(model, codes), model.positives, config)
