@@ -16,9 +16,9 @@ Writes under ``experiments/results/``: ``cornell_sweep.json`` ({method: {budget:
 scores}}} + timings, device, versions), ``cornell_predictions.jsonl`` (one line per method, budget,
 replicate and test scene: exactly the grasp that was scored) and ``cornell_sweep.png``.
 
-``--implicit-negatives 10`` also trains every fit on the implicit negatives of its draw
-(``lgps_jax.implicit_negatives``; a ``--problem`` file stays the labels' problem, they are added
-when it runs).
+Every fit also trains on the implicit negatives of its draw (``lgps_jax.implicit_negatives``, 10 per
+labelled positive of a view with two or more; ``--implicit-negatives 0`` for the labels alone). A
+``--problem`` file stays the labels' problem: they are added when it runs.
 
 ``--methods LGPS,LGPS-quadratic --loop all`` also runs LGPS with ``GPConfig.elbo_predictive =
 "quadratic"`` (the ELBO's marginals without gpjax's wide triangular solve), so that the two forms'
@@ -39,10 +39,9 @@ import numpy as np
 
 from experiments._common import (REPO, experiment_encoder, finish_percent_plot, load_scenes, machine_info,
                                  parse_budgets, scene_candidates, smallest_pool)
-from lgps_jax import gp, label_jitter
+from lgps_jax import gp, implicit_negatives, label_jitter
 from lgps_jax.choices import field_choices
 from lgps_jax.encoding import encode_problem
-from lgps_jax.implicit_negatives import ImplicitNegatives
 from lgps_jax.logreg import LogRegConfig
 from lgps_jax.select import DEFAULT_VAE
 from lgps_jax.stall import restart_on_cpu_stall
@@ -174,9 +173,7 @@ def main(argv=None, prog: str | None = None):
     ap.add_argument("--out", default=str(REPO / "experiments" / "results"))
     ap.add_argument("--tag", default="cornell")
     label_jitter.add_arguments(ap)
-    ap.add_argument("--implicit-negatives", type=int, default=0, metavar="N",
-                    help="also train on N implicit negatives per positive of each view with two or more "
-                         "labelled positives (lgps_jax.implicit_negatives; default 0: off)")
+    implicit_negatives.add_arguments(ap)
     args = ap.parse_args(argv)
     gp_config = gp.GPConfig(steps=args.gp_steps, num_inducing=args.inducing, hyperparameters=args.hyperparameters,
                             kernel=args.kernel, lengthscale=args.lengthscale, selection=args.selection)
@@ -201,10 +198,9 @@ def main(argv=None, prog: str | None = None):
             with np.load(args.save_problem) as f:
                 arrays = dict(f)
             np.savez_compressed(args.save_problem, scene_ids=np.array(scene_ids), **arrays)
-    if args.implicit_negatives:
-        implicit = ImplicitNegatives(per_positive=args.implicit_negatives, seed=args.seed)
+    if (implicit := implicit_negatives.from_arguments(args)) is not None:
         problem = with_implicit_negatives(problem, implicit)
-        info["implicit_negatives"] = dataclasses.asdict(implicit)
+    info["implicit_negatives"] = dataclasses.asdict(implicit) if implicit else None
     summary, timings, results = {}, {}, {}
     for name, method in methods.items():
         # Timed calls include compilation (one program for the sweep, one for the loop's single fit);

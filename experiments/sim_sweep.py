@@ -10,7 +10,8 @@ compiled call; stepped budgets up to ``--max-budget``, 96 by default: every
 budget up to the whole pool of ~1000 labels is ~500 fits, too many for a 2-core CPU). Candidates come from the generator with its defaults (it segments the renders:
 mean IoU 0.91 with the part masks, printed below), without Cornell's MOG2 backgrounds. Codes use
 the VAE's encoder with the sim camera's pixel size (``lgps_jax.demo.for_camera``); labels train
-with their copies as in the Cornell sweep (``--label-copies``, ``--half-turn``).
+with their copies and implicit negatives as in the Cornell sweep (``--label-copies``, ``--half-turn``,
+``--implicit-negatives``).
 
 Correctness two ways: the rectangle metric against the rule's positives (``correct``), and the
 part rule (``on_rule``: the grasp centre on a part the category's rule allows, within
@@ -40,13 +41,13 @@ import numpy as np
 from experiments._common import (REPO, experiment_encoder, finish_percent_plot, load_scenes, machine_info,
                                  parse_budgets, scene_candidates, scene_parts, sim_camera, smallest_pool)
 from experiments.cornell_sweep import summarise, timed, write_predictions
-from lgps_jax import gp, label_jitter
+from lgps_jax import gp, implicit_negatives, label_jitter
 from lgps_jax.candidates import CandidateConfig, segment
 from lgps_jax.demo import DemoConfig, parts_at
 from lgps_jax.encoding import encode_problem
 from lgps_jax.logreg import LogRegConfig
 from lgps_jax.stall import restart_on_cpu_stall
-from lgps_jax.sweep import ALL, lgps_method, logreg_method, random_method, run_sweep
+from lgps_jax.sweep import ALL, lgps_method, logreg_method, random_method, run_sweep, with_implicit_negatives
 
 PAPER = {"LGPS (paper, real dataset)": [(24, 74.0), (96, 93.57)], "GR-ConvNet (paper)": [(300, 75.0)],
          "GG-CNN (paper)": [(300, 60.0)]}
@@ -164,6 +165,7 @@ def main(argv=None):
     ap.add_argument("--add-baselines", default=None, metavar="DIR",
                     help="add a baselines_sweep.py run's methods (DIR: its results) to the results in --out")
     label_jitter.add_arguments(ap)
+    implicit_negatives.add_arguments(ap)
     args = ap.parse_args(argv)
     explicit = parse_budgets(args.budgets) if args.budgets else None
 
@@ -183,6 +185,8 @@ def main(argv=None):
     jitter = label_jitter.from_arguments(args)
     problem, t_encode = encode_problem(encoder, scenes, candidates, budgets, args.replicates, args.seed, jitter)
     n_labels = len(problem.label_codes) // jitter.codes_per_label
+    if (implicit := implicit_negatives.from_arguments(args)) is not None:
+        problem = with_implicit_negatives(problem, implicit)
 
     gp_config = gp.GPConfig(steps=args.gp_steps, selection=args.selection)
     methods = {"LGPS": lgps_method(gp_config), "Ours-LR": logreg_method(LogRegConfig(), gp_config),
@@ -213,6 +217,7 @@ def main(argv=None):
                                     "seed": args.seed, "encode_seconds": t_encode, "generator_mask_iou": float(np.mean(iou)),
                                     "n_candidates": int(sum(map(len, candidates))), "n_labels": int(n_labels),
                                     "label_jitter": dataclasses.asdict(jitter),
+                                    "implicit_negatives": dataclasses.asdict(implicit) if implicit else None,
                                     "part_tolerance_px": tol, "test_scenes": problem.test_scenes.tolist(),
                                     "root": str(args.root)}}
     (out / f"{args.tag}_sweep.json").write_text(json.dumps(payload, indent=1))

@@ -161,7 +161,7 @@ def cmd_label(args) -> int:
 
 
 def cmd_fit(args) -> int:
-    from lgps_jax import gp
+    from lgps_jax import gp, implicit_negatives
     from lgps_jax.labels import labels_by_scene, read_labels
     from lgps_jax.select import DEFAULT_VAE, fit_model, load_encoder
 
@@ -174,19 +174,21 @@ def cmd_fit(args) -> int:
     encoder = load_encoder(vae)
     config = gp.GPConfig(steps=args.steps, num_inducing=args.inducing, selection=args.selection)
     jitter = label_jitter.from_arguments(args)
-    implicit, candidates = None, None
-    if args.implicit_negatives:
+    implicit, candidates = implicit_negatives.from_arguments(args), None
+    if implicit is not None:
         from lgps_jax.candidates import generate
-        from lgps_jax.implicit_negatives import ImplicitNegatives
 
-        implicit = ImplicitNegatives(per_positive=args.implicit_negatives, seed=args.seed)
-        candidates = []
-        for scene, path in zip(scenes, grouped):
+        candidates = []  # the generator runs only where a scene has enough positive labels to use it
+        for scene, path, (_, positive) in zip(scenes, grouped, grouped.values()):
+            if positive.sum() < implicit.min_positives:
+                candidates.append(None)
+                continue
             try:
                 candidates.append(generate(scene.rgb, scene.depth, _candidate_config(args.backgrounds, Path(path)),
                                            seed=args.seed))
             except NoObjectError as e:
-                raise CommandError(f"--implicit-negatives: no candidates on {path}: {e}") from None
+                raise CommandError(f"implicit negatives: no candidates on {path}: {e}; `--implicit-negatives 0` "
+                                   "fits without them") from None
     model = fit_model(encoder, scenes, [g for g, _ in grouped.values()], [p for _, p in grouped.values()], config,
                       args.seed, jitter, implicit, candidates)
     n_pos = sum(label.positive for label in labels)
@@ -347,7 +349,7 @@ def _add_fill_holes(p: argparse.ArgumentParser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from lgps_jax import gp
+    from lgps_jax import gp, implicit_negatives
 
     ap = argparse.ArgumentParser(prog="lgps", description="LGPS: learn a grasping expert's preferences from a "
                                  "handful of labels.", epilog="`lgps COMMAND --help` for each command.")
@@ -377,12 +379,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--inducing", type=int, default=gp.GPConfig.num_inducing, help="inducing points (default %(default)s)")
     gp.add_selection_argument(p)  # stored with the model
     label_jitter.add_arguments(p)
-    p.add_argument("--implicit-negatives", type=int, default=0, metavar="N",
-                   help="also train on N of each scene's candidates per positive label that its positives pass "
-                        "over, on scenes with two or more positive labels; measured with 10, it pays from about 80 "
-                        "labels (lgps_jax.implicit_negatives; default 0: off)")
+    implicit_negatives.add_arguments(p)
     p.add_argument("--backgrounds", default=None,
-                   help="empty-table images for the candidates of --implicit-negatives (default as for `lgps select`)")
+                   help="empty-table images for the candidates of the implicit negatives (default as for `lgps select`)")
     _add_fill_holes(p)
     p.add_argument("--seed", type=int, default=0,
                    help="seed of the fit's inducing-point order, of the label copies and of the implicit "

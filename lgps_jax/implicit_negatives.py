@@ -11,15 +11,17 @@ Budgets still count the labels the expert gave. A view with a single positive la
 one good grasp says nothing about the view's other grasps, which are often as good (Cornell views
 have ~5 positives), and with it the sweep lost 2 points at 10 and 20 labels. The defaults are the
 measured choice (``experiments/RESULTS.md``, implicit negatives). On Cornell's every-budget sweep
-they give 89.6 % at 340 labels against 87.2 % without, and 88.1 % against 85.2 % on average from
+they give 89.6 % at 340 labels against 87.2 % without, and 88.2 % against 85.2 % on average from
 110 labels on. Over 30 replicates the mean over budgets 10 ... all is 79.1 % against 77.9 %, and
 79.4 % against 77.8 % over 30 other replicates that the settings were not chosen on. They pay from
 about 80 labels on, when many views have two labelled positives; with fewer they change little.
-Opt-in (``lgps fit --implicit-negatives``, ``experiments.cornell_sweep --implicit-negatives``).
+On by default (``select.fit_model``, ``lgps fit``, the sweeps); ``--implicit-negatives 0`` or
+``implicit=None`` fits on the labels alone.
 """
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 
 import jax
@@ -51,6 +53,21 @@ class ImplicitNegatives:
         if self.per_positive < 1 or self.min_distance < 0 or self.min_positives < 1:
             raise ValueError(f"ImplicitNegatives: got {self}; expected per_positive >= 1, min_distance >= 0 "
                              "and min_positives >= 1")
+
+
+def add_arguments(parser: argparse.ArgumentParser, default: ImplicitNegatives = ImplicitNegatives()) -> None:
+    """``--implicit-negatives N`` (read back by :func:`from_arguments`)."""
+    parser.add_argument("--implicit-negatives", type=int, default=default.per_positive, metavar="N",
+                        help="also train on N of a view's candidates per labelled positive that its positives pass "
+                             "over, on views with two or more labelled positives; they pay from about 80 labels "
+                             f"(lgps_jax.implicit_negatives; default {default.per_positive}, 0: off)")
+
+
+def from_arguments(args: argparse.Namespace) -> ImplicitNegatives | None:
+    """The :class:`ImplicitNegatives` of :func:`add_arguments`' option, seeded by ``args.seed``; ``None`` for 0."""
+    if args.implicit_negatives == 0:
+        return None
+    return ImplicitNegatives(per_positive=args.implicit_negatives, seed=args.seed)
 
 
 @jax.jit

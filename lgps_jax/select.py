@@ -174,25 +174,28 @@ def fit_model(
     gp_config: gp.GPConfig = gp.GPConfig(),
     seed: int = 0,
     jitter: LabelJitter = LabelJitter(),
-    implicit: ImplicitNegatives | None = None,
-    candidates: list[np.ndarray] | None = None,
+    implicit: ImplicitNegatives | None = ImplicitNegatives(),
+    candidates: list[np.ndarray | None] | None = None,
+    candidate_config: CandidateConfig | None = None,
 ) -> LGPSModel:
     """Fits LGPS to labels given per scene: ``grasps[i] (K_i, 5)``, ``is_positive[i] (K_i,)`` bool.
 
     Labels become training points the way candidates do: rectangle -> grasp -> patch -> code; with
     ``jitter``, each label's copies (``lgps_jax.label_jitter``) too, with its class and opening.
-    With ``implicit``, a scene's candidates ``candidates[i] (C_i, 3)`` (the generator's) that its
-    positive labels pass over train as negatives too (``lgps_jax.implicit_negatives``).
-    With no positive label (or no label at all) ``select`` picks a random candidate (``gp.selection_key``).
+    With ``implicit`` (the default; ``None`` turns them off), the candidates that the positive labels
+    of a scene with ``implicit.min_positives`` or more pass over train as negatives too
+    (``lgps_jax.implicit_negatives``): ``candidates[i] (C_i, 3)`` where given, else the generator's
+    (``candidate_config``, ``seed``, as ``select`` makes them). With no positive label (or no label
+    at all) ``select`` picks a random candidate (``gp.selection_key``).
     """
     if not (len(scenes) == len(grasps) == len(is_positive)):
         raise ValueError(
             f"fit_model: {len(scenes)} scenes, {len(grasps)} grasp arrays and {len(is_positive)} label "
             "arrays; expected one of each per scene"
         )
-    if implicit is not None and (candidates is None or len(candidates) != len(scenes)):
-        raise ValueError(f"fit_model: implicit negatives need one candidate array per scene; got "
-                         f"{None if candidates is None else len(candidates)} for {len(scenes)} scenes")
+    if candidates is not None and len(candidates) != len(scenes):
+        raise ValueError(f"fit_model: {len(candidates)} candidate arrays for {len(scenes)} scenes; expected one "
+                         "per scene (or None where the generator should make them)")
     rng = np.random.default_rng(implicit.seed) if implicit else None
     used, copies, labels = [], [], []
     for i, (scene, g, y) in enumerate(zip(scenes, grasps, is_positive)):
@@ -204,7 +207,9 @@ def fit_model(
         c = jitter_grasps(g, dataclasses.replace(jitter, seed=jitter.seed + i)).reshape(-1, 5)  # other draws per scene
         c_labels = np.repeat(y.astype(np.float32), len(c) // len(g))
         if implicit is not None and y.sum() >= implicit.min_positives:
-            poses = np.asarray(candidates[i], np.float32)
+            given = None if candidates is None else candidates[i]
+            poses = np.asarray(generate(scene.rgb, scene.depth, candidate_config, seed=seed) if given is None
+                               else given, np.float32)
             if poses.ndim != 2 or poses.shape[1] != 3:
                 raise ValueError(f"fit_model: the candidates of scene {scene.scene_id} have shape {poses.shape}; "
                                  "expected (C, 3) poses x, y, theta")

@@ -132,14 +132,15 @@ def test_fit_defaults_to_the_committed_vae_as_load_encoder_does(fitted, vae, tmp
     np.testing.assert_array_equal(model.opening.codes, reference.opening.codes)
 
 
-def test_fit_with_implicit_negatives_trains_on_them_and_records_them(fitted, vae, tmp_path, capsys):
+def test_fit_trains_on_implicit_negatives_by_default_and_records_them(fitted, vae, tmp_path, capsys):
     store, model_path = fitted
-    out = tmp_path / "implicit.msgpack"
-    args = ["fit", store, "--vae", vae, "--out", out, "--steps", 30, "--inducing", 8, "--implicit-negatives", 3]
-    code, _, err = run(args, capsys)
+    out = tmp_path / "plain.msgpack"
+    args = ["fit", store, "--vae", vae, "--out", out, "--steps", 30, "--inducing", 8]
+    code, _, err = run(args + ["--implicit-negatives", 0], capsys)
     assert code == 0, err
-    (model, meta), (plain, _) = cli.load_model(out), cli.load_model(model_path)
-    assert meta["implicit_negatives"] == {"per_positive": 3, "min_distance": 20.0, "min_positives": 2, "seed": 0}
+    (model, meta), (plain, plain_meta) = cli.load_model(model_path), cli.load_model(out)
+    assert meta["implicit_negatives"] == {"per_positive": 10, "min_distance": 20.0, "min_positives": 2, "seed": 0}
+    assert plain_meta["implicit_negatives"] is None
     # The scene's two positives pass over some of its candidates: the classifier changes, the
     # opening regressor (positives only) does not.
     np.testing.assert_array_equal(model.opening.codes, plain.opening.codes)
@@ -148,6 +149,12 @@ def test_fit_with_implicit_negatives_trains_on_them_and_records_them(fitted, vae
     assert np.abs(np.asarray(gp.predict(model.classifier, probe)[0] - gp.predict(plain.classifier, probe)[0])).max() > 1e-3
     code, _, err = run(args + ["--backgrounds", tmp_path / "nowhere"], capsys)
     assert code == 1 and "nowhere: folder not found" in err and "Traceback" not in err
+    # A scene with one positive label brings none, and its candidates are never made.
+    one = tmp_path / "one.jsonl"
+    one.write_text(store.read_text().splitlines(True)[0] + store.read_text().splitlines(True)[2])
+    code, _, err = run(["fit", one, "--vae", vae, "--out", tmp_path / "one.msgpack", "--steps", 30, "--inducing", 8,
+                        "--backgrounds", tmp_path / "nowhere"], capsys)
+    assert code == 0, err
 
 
 def test_fit_on_negatives_alone_says_select_will_choose_at_random(fitted, scene_files, vae, tmp_path, capsys):

@@ -77,9 +77,9 @@ def test_cornell_tables_match_the_committed_sweeps(document):
     tables = _tables("| method | 0 | 10 | 20 | 40 | 80 | 160 | 320 | all", DOCUMENTS[document])
     assert len(tables) == 2  # the LGPS sweep and the baselines
     summaries = [json.loads((RESULTS / f).read_text()) for f in ("cornell_sweep.json", "baselines_sweep.json")]
-    implicit = json.loads((RESULTS / "cornell_implicit_sweep.json").read_text())
-    summaries.append({"LGPS + implicit negatives (opt-in)": implicit["LGPS"]})
-    # LGPS, Ours-LR and random in both tables; the implicit negatives' row in the first; Ours-CNN,
+    former = json.loads((RESULTS / "implicit_negatives" / "former_default_table_sweep.json").read_text())
+    summaries.append({"LGPS without implicit negatives": former["LGPS"]})
+    # LGPS, Ours-LR and random in both tables; the former default's row in the first; Ours-CNN,
     # GG-CNN and GR-ConvNet in the second.
     assert _check(tables, summaries, _cell) == (3 + 1 + 6) * 8
 
@@ -152,8 +152,8 @@ def test_the_headline_table_is_the_committed_results():
     }
     for row, cell in expected.items():
         assert shown[row] == cell or shown[row].startswith(cell + ","), f"README at a glance, {row}: {shown[row]!r}"
-    implicit = load("cornell_full_implicit_sweep.json")["LGPS"]["340"]["mean"]
-    assert shown["Cornell, LGPS @340 labels"].endswith(f", {implicit:.1f} % with the opt-in implicit negatives")
+    former = load("implicit_negatives/former_default_every_budget_sweep.json")["LGPS"]["340"]["mean"]
+    assert shown["Cornell, LGPS @340 labels"].endswith(f", {former:.1f} % without implicit negatives")
     ratios = ", ".join(f"{t['corrections_ratio']:.2f}" for t in online.values())
     assert f"**missed** ({ratios})" in dict((r[0], r[3]) for r in table[1:])[
         "online: labels to the offline 80 % level, corrections vs random"]
@@ -305,7 +305,6 @@ def test_the_readme_quotes_the_full_float32_gpu_runs():
     fits, product = batching["fits"], batching["pieces"]["product (M, M) x (M, N)"]
     cpu = _paired("table/paired_cpu_gpu.json")["LGPS"]
     readme = FLAT["README.md"]
-    assert f"{g['speedup']:.1f}x H100; {q['speedup']:.1f}x H100 with the opt-in quadratic predictive |" in readme  # at a glance
     assert (f"on the H100 it makes the vmapped call {g['sweep_seconds'] / q['sweep_seconds']:.1f}x faster and the "
             f"ratio {q['speedup']:.1f}x, against {g['speedup']:.1f}x") in readme
     assert (f"ratio is {every_g['speedup']:.1f}x with gpjax's form and "
@@ -315,7 +314,8 @@ def test_the_readme_quotes_the_full_float32_gpu_runs():
     needed = 40 * fits["loop_step_ms"] / 20  # a step of the 40 fits at 20x the loop's
     assert (f"{product['batch_ms']:.2f} ms for 40 on the H100 at full float32, the six take "
             f"{6 * product['batch_ms']:.1f} ms, where 20x needs the whole step of the 40 in {needed:.2f} ms") in readme
-    assert (f"{g['sweep_seconds']:.2f} s against {g['loop_seconds']:.2f} s on the H100 ({g['speedup']:.1f}x") in readme
+    assert (f"an H100 {g['sweep_seconds']:.2f} s against {g['loop_seconds']:.2f} s ({g['speedup']:.1f}x; the GPU "
+            "figures below are of that run") in readme
     assert (f"chooses the CPU's grasp in {cpu['same_grasp']} of the 1,000 LGPS choices and changes the "
             f"correctness of one") in readme and cpu["gained"] + cpu["lost"] == 1
 
@@ -483,3 +483,72 @@ def test_the_online_runs_are_quoted():
     assert (f"corrections + BALD {end(cornell, 'corrections + active (BALD)')} with "
             f"{min(bald['final_labels'])}-{max(bald['final_labels'])} labels") in record
     assert f"corrections + BALD {end(sim, 'corrections + active (BALD)')} with" in record
+
+
+def test_the_default_sweep_speed_is_quoted():
+    cpu = json.loads((RESULTS / "cornell_sweep.json").read_text())["_meta"]["timings"]["LGPS"]
+    gpu = {name: json.loads((RESULTS / "gpu" / f"table_h200_{name}_sweep.json").read_text())["_meta"]
+           for name in ("default", "without")}
+    for name, meta in gpu.items():
+        assert _card(meta) == "H200" and (meta["implicit_negatives"] is None) == (name == "without")
+    readme = FLAT["README.md"]
+    assert (f"it is {cpu['sweep_seconds']:.1f} s against {cpu['loop_seconds']:.1f} s on the CPU "
+            f"({cpu['speedup']:.2f}x, both with their compilation)") in readme
+    lgps = {name: m["timings"]["LGPS"] for name, m in gpu.items()}
+    assert (f"and {lgps['default']['sweep_seconds']:.2f} s against {lgps['default']['loop_seconds']:.2f} s on an "
+            f"H200 ({lgps['default']['speedup']:.1f}x, `--steady`") in readme
+    assert (f"the same H200 call {lgps['without']['sweep_seconds']:.2f} s against "
+            f"{lgps['without']['loop_seconds']:.2f} s ({lgps['without']['speedup']:.1f}x") in readme
+    quadratic = {name: m["timings"]["LGPS-quadratic"]["speedup"] for name, m in gpu.items()}
+    assert (f"| {cpu['speedup']:.2f}x CPU, {lgps['default']['speedup']:.1f}x H200; {quadratic['default']:.1f}x H200 "
+            "with the opt-in quadratic predictive |") in README  # at a glance
+    assert f"on an H200: {quadratic['default']:.1f}x against {lgps['default']['speedup']:.1f}x" in readme
+
+
+def test_the_default_against_the_former_default_is_quoted():
+    pairs = {name: json.loads((RESULTS / "implicit_negatives" / f"paired_default_{name}.json").read_text())["methods"]
+             for name in ("table", "every_budget")}
+    table, every = pairs["table"]["LGPS"], pairs["every_budget"]["LGPS"]
+    readme = FLAT["README.md"]
+    assert (f"the default gains {table['gained']} choices and loses {table['lost']} "
+            f"(p = {sign_test_p(table['gained'], table['lost']):.2f};") in readme
+    assert (f"paired, the default gains {every['gained']} choices and loses {every['lost']} of "
+            f"{every['trials']:,} (p = {_short_p(sign_test_p(every['gained'], every['lost']))})") in readme
+    lr = pairs["every_budget"]["Ours-LR"]
+    assert (f"{every['gained']} gained and {every['lost']} lost (p = {_short_p(sign_test_p(every['gained'], every['lost']))}); "
+            f"Ours-LR {lr['gained']} and {lr['lost']}") in FLAT["experiments/RESULTS.md"]
+
+
+def test_the_every_budget_h100_runs_of_the_default_are_quoted():
+    runs = {name: json.loads((RESULTS / "gpu" / f"every_budget_h100_{name}_sweep.json").read_text())
+            for name in ("default", "without")}
+    for name, run in runs.items():
+        assert _card(run["_meta"]) == "H100" and (run["_meta"]["implicit_negatives"] is None) == (name == "without")
+    h100 = runs["default"]["LGPS"]["340"]["mean"]
+    cpu = json.loads((RESULTS / "cornell_full_sweep.json").read_text())["LGPS"]["340"]["mean"]
+    assert h100 == pytest.approx(cpu + 100 / 125)  # one choice of 125 either side of 90 %
+    assert f"one choice of 125 ({h100:.1f} % on an H100) |" in README
+    t = {name: run["_meta"]["timings"] for name, run in runs.items()}
+    assert (f"with the implicit negatives {t['default']['LGPS']['speedup']:.1f}x and "
+            f"{t['default']['LGPS-quadratic']['speedup']:.1f}x (`gpu/every_budget_h100_default_sweep.json`)") in FLAT["README.md"]
+    results = FLAT["experiments/RESULTS.md"]
+    for name, lead in (("default", "Speed: "), ("without", "without the implicit negatives in the same call ")):
+        g, q = t[name]["LGPS"], t[name]["LGPS-quadratic"]
+        assert (f"{lead}{g['sweep_seconds']:.2f} s {'vmapped ' if name == 'default' else ''}against "
+                f"{g['loop_seconds']:.2f} s {'looped ' if name == 'default' else ''}({g['speedup']:.1f}x)") in results
+        assert f"{q['sweep_seconds']:.2f} s against {q['loop_seconds']:.2f} s ({q['speedup']:.1f}x)" in results
+
+
+def test_the_online_target_read_as_a_score_of_80_percent_is_quoted():
+    def first(curve, level=80.0):
+        return next(n for n, score in zip(curve["labels"], curve["score_mean"]) if score >= level)
+
+    shown = []
+    for name in ("online", "online_sim"):
+        run = json.loads((RESULTS / f"{name}.json").read_text())
+        offline, corrections = first(run["offline (random labels)"]), first(run["corrections"])
+        shown.append((offline, corrections, corrections / offline))
+    (co, cc, cr), (so, sc, sr) = shown
+    assert (f"on Cornell random labels reach it after {co:.0f} labels, corrections after {cc:.0f} (ratio {cr:.2f}, "
+            f"missed); on the simulated set after {so:.0f} and {sc:.0f} ({sr:.2f}, met)") in FLAT["README.md"]
+    assert cr > 0.5 >= sr

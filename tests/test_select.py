@@ -101,8 +101,8 @@ def test_fit_model_pads_labels_to_a_power_of_two_and_fits_as_unpadded(scenes, en
         return [np.concatenate([train.positives[:k], train.negatives[:1]])], [np.r_[np.ones(k, bool), False]]
 
     fits_before = gp.fit._cache_size()
-    model = fit_model(encoder, [train], *labels(3), config, jitter=alone)
-    fit_model(encoder, [train], *labels(4), config, jitter=alone)
+    model = fit_model(encoder, [train], *labels(3), config, jitter=alone, implicit=None)
+    fit_model(encoder, [train], *labels(4), config, jitter=alone, implicit=None)
     # 4 and 5 labels pad to the same 64 rows: one compiled fit for both.
     assert gp.fit._cache_size() - fits_before <= 1
     grasps, y = labels(3)
@@ -114,6 +114,9 @@ def test_fit_model_pads_labels_to_a_power_of_two_and_fits_as_unpadded(scenes, en
 
 
 def test_fit_model_trains_on_the_implicit_negatives_of_scenes_with_two_positives(scenes, encoder):
+    import cv2
+
+    from lgps_jax.candidates import generate
     from lgps_jax.implicit_negatives import ImplicitNegatives, draw, matches_each, qualifying
 
     config, alone, implicit = gp.GPConfig(num_inducing=16, steps=30), LabelJitter.off(), ImplicitNegatives(per_positive=2)
@@ -138,8 +141,17 @@ def test_fit_model_trains_on_the_implicit_negatives_of_scenes_with_two_positives
     one = [grasps[2:]], [y[2:]]
     np.testing.assert_array_equal(
         gp.predict(fit_model(encoder, [train], *one, config, jitter=alone, implicit=implicit, candidates=[poses]).classifier, query)[0],
-        gp.predict(fit_model(encoder, [train], *one, config, jitter=alone).classifier, query)[0])
-    with pytest.raises(ValueError, match="one candidate array per scene; got None for 1 scenes"):
-        fit_model(encoder, [train], [grasps], [y], config, implicit=implicit)
+        gp.predict(fit_model(encoder, [train], *one, config, jitter=alone, implicit=None).classifier, query)[0])
+    # Without candidates given (the default), the generator's, made as select makes them (GrabCut
+    # draws from OpenCV's process-wide RNG: both start from the same state).
+    cv2.setRNGSeed(0)
+    made = generate(train.rgb, train.depth, seed=0)
+    cv2.setRNGSeed(0)
+    np.testing.assert_array_equal(
+        gp.predict(fit_model(encoder, [train], [grasps], [y], config, jitter=alone, implicit=implicit).classifier, query)[0],
+        gp.predict(fit_model(encoder, [train], [grasps], [y], config, jitter=alone, implicit=implicit,
+                             candidates=[made]).classifier, query)[0])
+    with pytest.raises(ValueError, match="2 candidate arrays for 1 scenes; expected one per scene"):
+        fit_model(encoder, [train], [grasps], [y], config, implicit=implicit, candidates=[poses, poses])
     with pytest.raises(ValueError, match=r"candidates of scene pcd0100 have shape \(40, 2\); expected \(C, 3\)"):
         fit_model(encoder, [train], [grasps], [y], config, implicit=implicit, candidates=[poses[:, :2]])
