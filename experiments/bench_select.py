@@ -62,13 +62,15 @@ def _timed(fn):
     return out, time.perf_counter() - t
 
 
-def _fit(encoder, scenes, pool_scenes: np.ndarray, n_labels: int, seed: int):
-    """LGPS fitted on ``n_labels`` labels drawn from ``pool_scenes`` (the sweep's protocol)."""
+def _fit(encoder, scenes, candidates, pool_scenes: np.ndarray, n_labels: int, seed: int):
+    """LGPS fitted on ``n_labels`` labels drawn from ``pool_scenes`` (the sweep's protocol), its
+    implicit negatives drawn from the scenes' cached ``candidates``."""
     pool = label_pool(scenes, pool_scenes)
     pick = draw_labels(len(pool.grasps), min(n_labels, len(pool.grasps)), seed)
     per_scene = [pick[pool.scene_index[pick] == i] for i in pool_scenes]  # fit_model skips the empty ones
     return fit_model(encoder, [scenes[i] for i in pool_scenes], [pool.grasps[p] for p in per_scene],
-                     [pool.is_positive[p] for p in per_scene], seed=seed)
+                     [pool.is_positive[p] for p in per_scene], seed=seed,
+                     candidates=[candidates[i] for i in pool_scenes])
 
 
 def time_scene(model, scene, candidates: np.ndarray, config: CandidateConfig, seed: int) -> dict:
@@ -162,7 +164,7 @@ def main(argv=None) -> dict:
     pool = np.setdiff1d(np.arange(len(scenes)), timed)
     encoder = load_encoder(args.vae) if args.vae else load_encoder()
     t0 = time.perf_counter()
-    model = _fit(encoder, scenes, pool, args.labels, args.seed)
+    model = _fit(encoder, scenes, candidates, pool, args.labels, args.seed)
     fit_s = time.perf_counter() - t0
     # The empty-table images for the MOG2 cue sit in backgrounds/ beside the scenes: in the Cornell
     # folder, or beside a pack (experiments.pack_device copies them there). Without them the
