@@ -166,6 +166,17 @@ def encode_scene_grasps(encoder: Encoder, scenes, grasps_per_scene, batch: int =
     return out
 
 
+def _implicit_candidates(scene: Scene, config: CandidateConfig | None, seed: int) -> np.ndarray:
+    """The generator's candidates ``(C, 3)`` of a labelled scene, for its implicit negatives."""
+    from lgps_jax.candidates import NoObjectError
+
+    try:
+        return generate(scene.rgb, scene.depth, config, seed=seed)
+    except NoObjectError as e:
+        raise NoObjectError(f"fit_model: scene {scene.scene_id} ({scene.path}): {e}; its implicit negatives need "
+                            "candidates (pass them, or implicit=None to fit on the labels alone)") from e
+
+
 def fit_model(
     encoder: Encoder,
     scenes: list[Scene],
@@ -208,8 +219,8 @@ def fit_model(
         c_labels = np.repeat(y.astype(np.float32), len(c) // len(g))
         if implicit is not None and y.sum() >= implicit.min_positives:
             given = None if candidates is None else candidates[i]
-            poses = np.asarray(generate(scene.rgb, scene.depth, candidate_config, seed=seed) if given is None
-                               else given, np.float32)
+            poses = np.asarray(_implicit_candidates(scene, candidate_config, seed) if given is None else given,
+                               np.float32)
             if poses.ndim != 2 or poses.shape[1] != 3:
                 raise ValueError(f"fit_model: the candidates of scene {scene.scene_id} have shape {poses.shape}; "
                                  "expected (C, 3) poses x, y, theta")

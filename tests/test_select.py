@@ -116,7 +116,7 @@ def test_fit_model_pads_labels_to_a_power_of_two_and_fits_as_unpadded(scenes, en
 def test_fit_model_trains_on_the_implicit_negatives_of_scenes_with_two_positives(scenes, encoder):
     import cv2
 
-    from lgps_jax.candidates import generate
+    from lgps_jax.candidates import NoObjectError, generate
     from lgps_jax.implicit_negatives import ImplicitNegatives, draw, matches_each, qualifying
 
     config, alone, implicit = gp.GPConfig(num_inducing=16, steps=30), LabelJitter.off(), ImplicitNegatives(per_positive=2)
@@ -151,6 +151,10 @@ def test_fit_model_trains_on_the_implicit_negatives_of_scenes_with_two_positives
         gp.predict(fit_model(encoder, [train], [grasps], [y], config, jitter=alone, implicit=implicit).classifier, query)[0],
         gp.predict(fit_model(encoder, [train], [grasps], [y], config, jitter=alone, implicit=implicit,
                              candidates=[made]).classifier, query)[0])
+    # A labelled scene where the generator finds no object: the error names it and the way out.
+    blank = dataclasses.replace(train, rgb=np.zeros_like(train.rgb))
+    with pytest.raises(NoObjectError, match=r"fit_model: scene pcd0100 \(.*pcd0100r.png\): no object found.*implicit=None"):
+        fit_model(encoder, [blank], [grasps], [y], config, jitter=alone, implicit=implicit)
     with pytest.raises(ValueError, match="2 candidate arrays for 1 scenes; expected one per scene"):
         fit_model(encoder, [train], [grasps], [y], config, implicit=implicit, candidates=[poses, poses])
     with pytest.raises(ValueError, match=r"candidates of scene pcd0100 have shape \(40, 2\); expected \(C, 3\)"):
