@@ -18,7 +18,8 @@ class LabelJitter:
 
     The defaults (4 copies, half turns: 10 training codes per label) are the measured choice.
     Cornell sweep, 5 replicates, mean over budgets 10..all, committed VAE: 83.4 % against 81.1 %
-    with the labels alone (``experiments/results/cornell_sweep.json``, ``cornell_plain_sweep.json``;
+    with the labels alone (without implicit negatives: ``experiments/results/implicit_negatives/
+    former_default_table_sweep.json``, ``cornell_plain_sweep.json``;
     83.0 against 79.0 % with the paper's probability rule). With the earlier half-resolution CPU VAE (``experiments/results/cpu_vae/``): 77.3 % against
     73.3 % (seed 5: 72.9 against 68.6), half turns alone 72.0 %, 2 copies alone 75.1 %; on the
     hammer test 20.8 of 21 views preferred against 16.6 (seeds 100-104: 19.6 against 16.0), half
