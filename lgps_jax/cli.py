@@ -179,7 +179,7 @@ def cmd_fit(args) -> int:
         from lgps_jax.candidates import generate
 
         candidates = []  # the generator runs only where a scene has enough positive labels to use it
-        for scene, path, (_, positive) in zip(scenes, grouped, grouped.values()):
+        for scene, (path, (_, positive)) in zip(scenes, grouped.items()):
             if positive.sum() < implicit.min_positives:
                 candidates.append(None)
                 continue

@@ -17,7 +17,7 @@ import numpy as np
 from flax import nnx
 
 from lgps_jax import gp
-from lgps_jax.candidates import CandidateConfig, generate
+from lgps_jax.candidates import CandidateConfig, NoObjectError, generate
 from lgps_jax.data.scene import Scene
 from lgps_jax.geometry import DEFAULT_HEIGHT, closing_axis
 from lgps_jax.implicit_negatives import ImplicitNegatives, matches_each, negatives
@@ -168,8 +168,6 @@ def encode_scene_grasps(encoder: Encoder, scenes, grasps_per_scene, batch: int =
 
 def _implicit_candidates(scene: Scene, config: CandidateConfig | None, seed: int) -> np.ndarray:
     """The generator's candidates ``(C, 3)`` of a labelled scene, for its implicit negatives."""
-    from lgps_jax.candidates import NoObjectError
-
     try:
         return generate(scene.rgb, scene.depth, config, seed=seed)
     except NoObjectError as e:
@@ -257,8 +255,6 @@ def select(scene: Scene, model: LGPSModel, candidate_config: CandidateConfig | N
     The candidates come from ``lgps_jax.candidates.generate`` (see there for OpenCV's RNG).
     Raises ``lgps_jax.candidates.NoObjectError`` when the generator finds no object (or no candidate).
     """
-    from lgps_jax.candidates import NoObjectError
-
     candidates = generate(scene.rgb, scene.depth, candidate_config, seed=seed)
     if len(candidates) == 0:
         raise NoObjectError(f"scene {scene.scene_id}: the generator proposed no candidate")
