@@ -9,8 +9,9 @@ positive and negative rectangles; budgets 0, 10, 20, ... and the whole pool; 5 r
 its own split seed and label draw. Each label trains with its copies (``lgps_jax.label_jitter``: 4
 jittered copies and every one also turned by pi, by default; ``--label-copies 0 --no-half-turn``
 for the labels alone); budgets count labels. A ``--problem`` file carries its own copies. Every
-(budget, replicate) fit of a method runs vmapped in one ``jax.jit`` call; the same fits are also
-run as a Python loop of jitted single fits in the same process for the speed ratio.
+(budget, replicate) fit of a method runs vmapped in one ``jax.jit`` call, in ``--size-groups``
+groups of similar label counts each padded to its own largest draw; the same fits, padded alike,
+are also run as a Python loop of jitted single fits in the same process for the speed ratio.
 
 Writes under ``experiments/results/``: ``cornell_sweep.json`` ({method: {budget: {mean, std,
 scores}}} + timings, device, versions), ``cornell_predictions.jsonl`` (one line per method, budget,
@@ -45,8 +46,8 @@ from lgps_jax.encoding import encode_problem
 from lgps_jax.logreg import LogRegConfig
 from lgps_jax.select import DEFAULT_VAE
 from lgps_jax.stall import restart_on_cpu_stall
-from lgps_jax.sweep import (ALL, lgps_method, load_problem, logreg_method, random_method, run_loop, run_sweep, save_problem,
-                            with_implicit_negatives)
+from lgps_jax.sweep import (ALL, SIZE_GROUPS, lgps_method, load_problem, logreg_method, padded_rows, random_method,
+                            run_loop, run_sweep, save_problem, with_implicit_negatives)
 
 PAPER = {"LGPS (paper, full Cornell)": [(16, 66.0), (68, 76.0), (80, 80.0), (344, 89.5)],
          "GR-ConvNet (paper)": [(68, 55.0)], "GG-CNN (paper)": [(68, 49.0)], "random (paper)": [(0, 29.0)]}
@@ -170,6 +171,8 @@ def main(argv=None, prog: str | None = None):
                     help="which methods also run as a Python loop for the speed ratio")
     ap.add_argument("--methods", default="LGPS,Ours-LR,random")
     ap.add_argument("--steady", action="store_true", help="time a second call of each (compile excluded)")
+    ap.add_argument("--size-groups", type=int, default=SIZE_GROUPS,
+                    help="groups of similar label counts the fits are padded in (1: all to the largest draw)")
     ap.add_argument("--out", default=str(REPO / "experiments" / "results"))
     ap.add_argument("--tag", default="cornell")
     label_jitter.add_arguments(ap)
@@ -205,15 +208,16 @@ def main(argv=None, prog: str | None = None):
     for name, method in methods.items():
         # Timed calls include compilation (one program for the sweep, one for the loop's single fit);
         # --steady repeats each call so the figures exclude it.
-        result, seconds = timed(run_sweep, method, problem, args.seed)
+        result, seconds = timed(run_sweep, method, problem, args.seed, args.size_groups)
         if args.steady:
-            result, seconds = timed(run_sweep, method, problem, args.seed)
+            result, seconds = timed(run_sweep, method, problem, args.seed, args.size_groups)
         timings[name] = {"sweep_seconds": seconds, "includes_compile": not args.steady,
-                         "fits": int(problem.label_index.shape[0] * problem.label_index.shape[1])}
+                         "fits": int(problem.label_index.shape[0] * problem.label_index.shape[1]),
+                         "size_groups": args.size_groups, "padded_rows": padded_rows(problem, args.size_groups)}
         if args.loop == "all" or (args.loop == "lgps" and name == "LGPS"):
-            loop, loop_seconds = timed(run_loop, method, problem, args.seed)
+            loop, loop_seconds = timed(run_loop, method, problem, args.seed, args.size_groups)
             if args.steady:
-                loop, loop_seconds = timed(run_loop, method, problem, args.seed)
+                loop, loop_seconds = timed(run_loop, method, problem, args.seed, args.size_groups)
             agreement = loop_agreement(result, loop)
             discordant = agreement["loop_right_sweep_wrong"] + agreement["sweep_right_loop_wrong"]
             timings[name].update(loop_seconds=loop_seconds, speedup=loop_seconds / seconds,

@@ -5,9 +5,12 @@ dataset, the codes of every scene's candidates, and per replicate its test scene
 label draws from the other scenes, padded to the largest budget with a mask. A method is a pure
 function ``(codes, labels, openings, mask, test_codes, key) -> (scores, openings)``; ``run_sweep``
 vmaps it over budgets x replicates inside one ``jax.jit``, chooses the best candidate of every test
-scene and scores the choice with the rectangle metric, all on the device. ``run_loop`` runs the
-same per-(budget, replicate) function one call at a time, the baseline of the speed comparison;
-``run_scores`` returns every candidate's scores of the same fits, to compare selection rules.
+scene and scores the choice with the rectangle metric, all on the device. Inside that one program
+the fits come in a few groups of similar label counts (:func:`group_by_size`), each group vmapped
+and padded only to its own largest draw, so that the small budgets do not compute the padding of
+the largest. ``run_loop`` runs the same per-(budget, replicate) function, padded alike, one call at
+a time, the baseline of the speed comparison; ``run_scores`` returns every candidate's scores of
+the same fits, to compare selection rules.
 """
 
 from __future__ import annotations
@@ -285,36 +288,120 @@ def _keys(problem: SweepProblem, seed: int) -> jax.Array:
     return jax.random.split(jax.random.key(seed), b * r).reshape(b, r)
 
 
-@partial(jax.jit, static_argnames="method")
-def _sweep(method, arrays, index, mask, tests, keys):
-    per_replicate = jax.vmap(partial(_one, method, arrays), in_axes=(0, 0, 0, 0))
-    return jax.vmap(per_replicate, in_axes=(0, 0, None, 0))(index, mask, tests, keys)
+def group_by_size(rows: np.ndarray, n_groups: int) -> list[np.ndarray]:
+    """Splits fits of ``rows (F,)`` label rows each into at most ``n_groups`` groups (flat fit
+    indices, smallest fits first) that minimise the rows computed when each group is padded to its
+    largest fit: the sum over groups of ``fits x max(rows)``.
+
+    Exact, by dynamic programming over the fits sorted by size (an optimal grouping is contiguous
+    in that order).
+    """
+    if n_groups < 1:
+        raise ValueError(f"group_by_size: n_groups = {n_groups}; expected >= 1")
+    order = np.argsort(rows, kind="stable")
+    width = np.maximum(np.asarray(rows)[order], 1).astype(float)
+    f = len(width)
+    k_max = min(n_groups, f)
+    # cost[k, j]: least padded rows of the first j fits in k groups; cut[k, j]: where its last group starts.
+    cost = np.full((k_max + 1, f + 1), np.inf)
+    cut = np.zeros((k_max + 1, f + 1), int)
+    cost[0, 0] = 0.0
+    starts = np.arange(f)
+    for k in range(1, k_max + 1):
+        for j in range(1, f + 1):
+            total = cost[k - 1, :j] + (j - starts[:j]) * width[j - 1]
+            cut[k, j] = int(np.argmin(total))
+            cost[k, j] = total[cut[k, j]]
+    k = int(np.argmin(cost[1:, f])) + 1
+    groups, j = [], f
+    while k > 0:
+        i = cut[k, j]
+        groups.append(order[i:j])
+        j, k = i, k - 1
+    return groups[::-1]
 
 
-def run_sweep(method: Method, problem: SweepProblem, seed: int = 0) -> SweepResult:
-    """Every (budget, replicate) of ``problem`` in one compiled, vmapped call."""
-    out = _sweep(method, _arrays(problem), jnp.asarray(problem.label_index), jnp.asarray(problem.label_mask),
-                 jnp.asarray(problem.test_scenes), _keys(problem, seed))
-    return SweepResult(*(np.asarray(x) for x in out))
+def _draw_rows(problem: SweepProblem) -> np.ndarray:
+    """``(B * R,)``: the rows each flat fit's draw needs, up to and including its last real one.
+
+    A draw may hold padding anywhere: it is cut after its last real row, never reordered (a row's
+    index seeds its inducing-point priority).
+    """
+    b, r, n = problem.label_mask.shape
+    mask = problem.label_mask.reshape(b * r, n)
+    return np.where(mask.any(-1), n - np.argmax(mask[:, ::-1], axis=-1), 0)
 
 
-@partial(jax.jit, static_argnames="method")
-def _all_scores(method, arrays, index, mask, tests, keys):
-    per_replicate = jax.vmap(partial(_scores, method, arrays), in_axes=(0, 0, 0, 0))
-    return jax.vmap(per_replicate, in_axes=(0, 0, None, 0))(index, mask, tests, keys)
+@dataclasses.dataclass(frozen=True)
+class _Fits:
+    """A problem's B x R fits, flat, in ``groups``: each group's label draws cut to its largest fit."""
+
+    shape: tuple[int, int]
+    groups: list[np.ndarray]  # flat fit indices (b * R + r) of each group
+    args: list[tuple]  # per group: index (F_g, N_g), mask (F_g, N_g), tests (F_g, T), keys (F_g,)
+
+    @classmethod
+    def of(cls, problem: SweepProblem, seed: int, n_groups: int) -> _Fits:
+        b, r, n = problem.label_index.shape
+        mask = problem.label_mask.reshape(b * r, n)
+        rows = _draw_rows(problem)
+        index, tests = problem.label_index.reshape(b * r, n), np.tile(problem.test_scenes, (b, 1))
+        keys = _keys(problem, seed).reshape(b * r)
+        groups = group_by_size(rows, n_groups)
+        args = []
+        for g in groups:
+            width = max(1, int(rows[g].max()))
+            args.append((jnp.asarray(index[g, :width]), jnp.asarray(mask[g, :width]), jnp.asarray(tests[g]),
+                         keys[jnp.asarray(g)]))
+        return cls((b, r), groups, args)
+
+    def unflatten(self, per_group) -> list[np.ndarray]:
+        """Per group outputs (a tuple of arrays ``(F_g, ...)``) back to ``(B, R, ...)`` arrays."""
+        order = np.argsort(np.concatenate(self.groups))
+        return [np.concatenate([np.asarray(g[k]) for g in per_group])[order].reshape(*self.shape, *per_group[0][k].shape[1:])
+                for k in range(len(per_group[0]))]
 
 
-def run_scores(method: Method, problem: SweepProblem, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+# How many padded sizes a sweep's fits come in (``run_sweep``'s ``size_groups``). Four cut the rows
+# the Cornell table sweep computes 3.2x and its CPU time with compilation 2.2x; each group adds a
+# compilation of the fit, so more groups gain little (experiments/RESULTS.md, label-budget sweep).
+SIZE_GROUPS = 4
+
+
+def padded_rows(problem: SweepProblem, size_groups: int = SIZE_GROUPS) -> int:
+    """How many label rows the fits of ``problem`` compute, padding included, in ``size_groups`` groups."""
+    rows = _draw_rows(problem)
+    return int(sum(len(g) * max(1, int(rows[g].max())) for g in group_by_size(rows, size_groups)))
+
+
+@partial(jax.jit, static_argnames=("method", "body"))
+def _grouped(method, body, arrays, groups):
+    """Every group's fits vmapped, all groups in one compiled program."""
+    return tuple(jax.vmap(partial(body, method, arrays))(*g) for g in groups)
+
+
+def run_sweep(method: Method, problem: SweepProblem, seed: int = 0, size_groups: int = SIZE_GROUPS) -> SweepResult:
+    """Every (budget, replicate) of ``problem`` in one compiled call.
+
+    The fits are vmapped in up to ``size_groups`` groups of similar label counts, each padded only
+    to its own largest draw (:func:`group_by_size`): a budget of 10 need not compute the rows of a
+    budget of 500. Padding is masked, so the grouping changes results only by float rounding.
+    """
+    fits = _Fits.of(problem, seed, size_groups)
+    return SweepResult(*fits.unflatten(_grouped(method, _one, _arrays(problem), fits.args)))
+
+
+def run_scores(method: Method, problem: SweepProblem, seed: int = 0,
+               size_groups: int = SIZE_GROUPS) -> tuple[np.ndarray, np.ndarray]:
     """Every test candidate's scores ``(B, R, T, C, ...)`` and openings ``(B, R, T, C)``, from the
-    same fits as :func:`run_sweep` (same keys), in one compiled call.
+    same fits as :func:`run_sweep` (same keys, same groups), in one compiled call.
 
     A method may return several scores per candidate (``(M, K)`` instead of ``(M,)``) to compare
     selection rules; :func:`candidate_correct` scores every candidate, so any rule can be judged
     without refitting.
     """
-    out = _all_scores(method, _arrays(problem), jnp.asarray(problem.label_index), jnp.asarray(problem.label_mask),
-                      jnp.asarray(problem.test_scenes), _keys(problem, seed))
-    return tuple(np.asarray(x) for x in out)
+    fits = _Fits.of(problem, seed, size_groups)
+    return tuple(fits.unflatten(_grouped(method, _scores, _arrays(problem), fits.args)))
 
 
 def candidate_correct(problem: SweepProblem, openings) -> np.ndarray:
@@ -344,13 +431,15 @@ def _single(method, arrays, index, mask, tests, key):
     return _one(method, arrays, index, mask, tests, key)
 
 
-def run_loop(method: Method, problem: SweepProblem, seed: int = 0) -> SweepResult:
-    """The same fits as :func:`run_sweep`, one compiled call per (budget, replicate) from Python."""
-    arrays, keys = _arrays(problem), _keys(problem, seed)
-    b, r = problem.label_index.shape[:2]
-    outs = [[_single(method, arrays, jnp.asarray(problem.label_index[i, j]), jnp.asarray(problem.label_mask[i, j]),
-                     jnp.asarray(problem.test_scenes[j]), keys[i, j]) for j in range(r)] for i in range(b)]
-    return SweepResult(*(np.stack([np.stack([np.asarray(o[k]) for o in row]) for row in outs]) for k in range(3)))
+def run_loop(method: Method, problem: SweepProblem, seed: int = 0, size_groups: int = SIZE_GROUPS) -> SweepResult:
+    """The same fits as :func:`run_sweep`, padded alike, one compiled call per (budget, replicate)
+    from Python: the baseline of the speed comparison (one compilation per group's size)."""
+    fits, arrays = _Fits.of(problem, seed, size_groups), _arrays(problem)
+    per_group = []
+    for index, mask, tests, keys in fits.args:
+        outs = [_single(method, arrays, index[i], mask[i], tests[i], keys[i]) for i in range(len(keys))]
+        per_group.append(tuple(np.stack([np.asarray(o[k]) for o in outs]) for k in range(3)))
+    return SweepResult(*fits.unflatten(per_group))
 
 
 def save_problem(problem: SweepProblem, path) -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import json
 import re
 import warnings
@@ -17,8 +18,8 @@ from lgps_jax.label_jitter import LabelJitter, jitter_grasps
 from lgps_jax.metrics import rectangle_match
 from lgps_jax.online import OnlineConfig
 from lgps_jax.sweep import (ALL, SweepResult, build_problem, candidate_correct, lgps_method, load_problem,
-                            logreg_method, random_method, run_loop, run_scores, run_sweep, save_problem,
-                            with_label_copies)
+                            group_by_size, logreg_method, random_method, run_loop, run_scores, run_sweep,
+                            save_problem, with_label_copies)
 
 CONFIG = gp.GPConfig(num_inducing=16, steps=40)
 
@@ -81,6 +82,38 @@ def test_vmapped_sweep_equals_python_loop(problem, make):
     # Batched and single matrix products sum in other orders: after 100 Adam steps the openings
     # (pixels) agree to float32 noise, ~1e-3 relative.
     np.testing.assert_allclose(swept.grasps, looped.grasps, rtol=1e-3, atol=1e-3)
+
+
+def test_size_groups_are_the_least_padding_split():
+    rows = np.array([7, 0, 120, 9, 500, 130, 480, 8])
+    for k in (1, 2, 3, 4, 8, 20):
+        groups = group_by_size(rows, k)
+        assert len(groups) <= k and sorted(np.concatenate(groups).tolist()) == list(range(len(rows)))
+        padded = sum(len(g) * max(1, rows[g].max()) for g in groups)
+        # Brute force over every split of the sorted fits into at most k runs.
+        order, width = np.argsort(rows, kind="stable"), np.maximum(np.sort(rows), 1)
+        best = min(sum((b - a) * width[b - 1] for a, b in zip((0, *cuts), (*cuts, len(rows))))
+                   for n in range(min(k, len(rows))) for cuts in itertools.combinations(range(1, len(rows)), n))
+        assert padded == best
+    assert [g.tolist() for g in group_by_size(rows, 3)] == [[1, 0, 7, 3], [2, 5], [6, 4]]
+    with pytest.raises(ValueError, match="n_groups = 0"):
+        group_by_size(rows, 0)
+
+
+def test_grouping_the_fits_by_size_changes_no_choice(problem):
+    _, p = problem
+    method = lgps_method(CONFIG)
+    one, grouped = run_sweep(method, p, seed=3, size_groups=1), run_sweep(method, p, seed=3, size_groups=4)
+    np.testing.assert_array_equal(one.correct, grouped.correct)
+    np.testing.assert_allclose(one.grasps, grouped.grasps, rtol=1e-3, atol=1e-3)
+    scores_one, _ = run_scores(method, p, seed=3, size_groups=1)
+    scores, _ = run_scores(method, p, seed=3, size_groups=4)
+    # The bound's scores (O(1)) after 40 Adam steps agree to float32 noise carried through the fit.
+    np.testing.assert_allclose(scores, scores_one, atol=1e-2)
+    valid = p.cand_mask[p.test_scenes]
+    labelled = p.budget_size > 0
+    np.testing.assert_array_equal(np.where(valid, scores, -np.inf).argmax(-1)[labelled],
+                                  np.where(valid, scores_one, -np.inf).argmax(-1)[labelled])
 
 
 def test_the_sweep_records_where_its_loop_chose_otherwise():
