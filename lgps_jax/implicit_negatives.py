@@ -11,7 +11,7 @@ Budgets still count the labels the expert gave. A view with a single positive la
 one good grasp says nothing about the view's other grasps, which are often as good (Cornell views
 have ~5 positives), and with it the sweep lost 2 points at 10 and 20 labels. The defaults are the
 measured choice (``experiments/RESULTS.md``, implicit negatives). On Cornell's every-budget sweep
-they give 89.6 % at 340 labels against 87.2 % without, and 88.2 % against 85.2 % on average from
+they give 88.8 % at 340 labels against 87.2 % without, and 88.2 % against 85.2 % on average from
 110 labels on. Over 30 replicates the mean over budgets 10 ... all is 79.1 % against 77.9 %, and
 79.4 % against 77.8 % over 30 other replicates that the settings were not chosen on. They pay from
 about 80 labels on, when many views have two labelled positives; with fewer they change little.

@@ -9,6 +9,7 @@ here. Rows for variants kept in other files (e.g. "LGPS, labels alone") are not 
 from __future__ import annotations
 
 import json
+import math
 import re
 from pathlib import Path
 
@@ -495,14 +496,39 @@ def test_the_default_sweep_speed_is_quoted():
     assert (f"it is {cpu['sweep_seconds']:.1f} s against {cpu['loop_seconds']:.1f} s on the CPU "
             f"({cpu['speedup']:.2f}x, both with their compilation)") in readme
     lgps = {name: m["timings"]["LGPS"] for name, m in gpu.items()}
-    assert (f"and {lgps['default']['sweep_seconds']:.2f} s against {lgps['default']['loop_seconds']:.2f} s on an "
-            f"H200 ({lgps['default']['speedup']:.1f}x, `--steady`") in readme
+    assert (f"The GPU figures are of one padded size: {lgps['default']['sweep_seconds']:.2f} s against "
+            f"{lgps['default']['loop_seconds']:.2f} s on an H200 ({lgps['default']['speedup']:.1f}x, `--steady`") in readme
     assert (f"the same H200 call {lgps['without']['sweep_seconds']:.2f} s against "
             f"{lgps['without']['loop_seconds']:.2f} s ({lgps['without']['speedup']:.1f}x") in readme
     quadratic = {name: m["timings"]["LGPS-quadratic"]["speedup"] for name, m in gpu.items()}
     assert (f"| {cpu['speedup']:.2f}x CPU, {lgps['default']['speedup']:.1f}x H200; {quadratic['default']:.1f}x H200 "
             "with the opt-in quadratic predictive |") in README  # at a glance
     assert f"on an H200: {quadratic['default']:.1f}x against {lgps['default']['speedup']:.1f}x" in readme
+
+
+def test_the_size_groups_speed_and_choices_are_quoted():
+    cpu = json.loads((RESULTS / "cornell_sweep.json").read_text())["_meta"]["timings"]["LGPS"]
+    full = json.loads((RESULTS / "cornell_full_sweep.json").read_text())["_meta"]["timings"]["LGPS"]
+    one = {name: json.loads((RESULTS / "size_groups" / f"one_size_{name}_sweep.json").read_text())["_meta"]["timings"]
+           for name in ("table", "every_budget")}
+    readme = FLAT["README.md"]
+    assert cpu["size_groups"] == full["size_groups"] == 4 and "in four groups of similar label counts" in readme
+    assert f"{cpu['padded_rows']:,} label rows computed instead of {one['table']['LGPS']['fits'] * 7539:,}" in readme
+    table = one["table"]["LGPS"]
+    assert (f"the same sweep took {table['sweep_seconds']:.1f} s against {table['loop_seconds']:.1f} s "
+            f"({table['speedup']:.2f}x): the groups make it {table['sweep_seconds'] / cpu['sweep_seconds']:.1f}x faster, "
+            f"and the every-budget sweep's call "
+            f"{one['every_budget']['LGPS']['sweep_seconds'] / full['sweep_seconds']:.1f}x "
+            f"({full['sweep_seconds']:.0f} s instead of {one['every_budget']['LGPS']['sweep_seconds']:,.0f} s; "
+            f"{full['padded_rows']:,} rows") in readme
+    pairs = {name: json.loads((RESULTS / "size_groups" / f"paired_{name}.json").read_text())["methods"]
+             for name in ("table", "every_budget")}
+    t, e = pairs["table"]["LGPS"], pairs["every_budget"]["LGPS"]
+    assert (f"of the table's {t['trials']:,} LGPS choices {t['same_grasp']} are the same grasp as at one size "
+            f"({t['gained']} verdicts gained, {t['lost']} lost), of the every-budget sweep's {e['trials']:,} "
+            f"{e['same_grasp']:,} ({e['gained']} gained, {e['lost']} lost;") in readme
+    for pair in pairs.values():  # no ELBO fit chooses for Ours-LR or random: grouping leaves their choices
+        assert all(pair[m]["same_grasp"] == pair[m]["trials"] for m in ("Ours-LR", "random"))
 
 
 def test_the_default_against_the_former_default_is_quoted():
@@ -526,8 +552,12 @@ def test_the_every_budget_h100_runs_of_the_default_are_quoted():
         assert _card(run["_meta"]) == "H100" and (run["_meta"]["implicit_negatives"] is None) == (name == "without")
     h100 = runs["default"]["LGPS"]["340"]["mean"]
     cpu = json.loads((RESULTS / "cornell_full_sweep.json").read_text())["LGPS"]["340"]["mean"]
-    assert h100 == pytest.approx(cpu + 100 / 125)  # one choice of 125 either side of 90 %
-    assert f"one choice of 125 ({h100:.1f} % on an H100) |" in README
+    # The H100 ran the fits padded to one size, as the CPU did before size groups: one choice apart.
+    one_size = json.loads((RESULTS / "size_groups" / "one_size_every_budget_sweep.json").read_text())
+    assert h100 == pytest.approx(one_size["LGPS"]["340"]["mean"] + 100 / 125)
+    short = math.ceil(0.9 * 125) - round(cpu * 125 / 100)
+    assert (f"**missed** by {90 - cpu:.1f} points, {['one choice', 'two choices'][short - 1]} of 125 "
+            f"({h100:.1f} % on an H100) |") in README
     t = {name: run["_meta"]["timings"] for name, run in runs.items()}
     assert (f"with the implicit negatives {t['default']['LGPS']['speedup']:.1f}x and "
             f"{t['default']['LGPS-quadratic']['speedup']:.1f}x (`gpu/every_budget_h100_default_sweep.json`)") in FLAT["README.md"]
