@@ -57,27 +57,18 @@ def experiment_encoder(vae: str | Path | None, tiny: bool, camera=None):
 
     # lgps_jax.demo imports MuJoCo, which a GPU machine may lack: a Cornell run with a trained VAE
     # does without it.
+    if tiny or camera is not None:
+        from lgps_jax import demo
     if tiny:
-        from lgps_jax.demo import tiny_encoder
-
-        encoder, name = tiny_encoder(), "tiny (untrained)"
+        encoder, name = demo.tiny_encoder(), "tiny (untrained)"
     else:
-        if camera is None:
-            path = Path(vae or DEFAULT_VAE)
-        else:
-            from lgps_jax.demo import default_vae
-
-            path = Path(vae or default_vae())
+        path = Path(vae or (DEFAULT_VAE if camera is None else demo.default_vae()))
         if not path.is_file():
             raise SystemExit(f"{path}: no trained VAE there; pass --vae PATH or --tiny")
         # Repository paths are written relative to it: results name the file, not this machine.
         name = str(path.resolve().relative_to(REPO)) if path.resolve().is_relative_to(REPO) else str(path)
         encoder = load_encoder(path)
-    if camera is None:
-        return encoder, name
-    from lgps_jax.demo import for_camera
-
-    return for_camera(encoder, camera), name
+    return (encoder if camera is None else demo.for_camera(encoder, camera)), name
 
 
 def scene_parts(scene) -> tuple[np.ndarray, dict]:

@@ -358,8 +358,8 @@ class _Fits:
     def unflatten(self, per_group) -> list[np.ndarray]:
         """Per group outputs (a tuple of arrays ``(F_g, ...)``) back to ``(B, R, ...)`` arrays."""
         order = np.argsort(np.concatenate(self.groups))
-        return [np.concatenate([np.asarray(g[k]) for g in per_group])[order].reshape(*self.shape, *per_group[0][k].shape[1:])
-                for k in range(len(per_group[0]))]
+        flat = [np.concatenate([np.asarray(g[k]) for g in per_group])[order] for k in range(len(per_group[0]))]
+        return [x.reshape(*self.shape, *x.shape[1:]) for x in flat]
 
 
 # How many padded sizes a sweep's fits come in (``run_sweep``'s ``size_groups``). Four cut the rows
