@@ -46,8 +46,8 @@ from lgps_jax.encoding import encode_problem
 from lgps_jax.logreg import LogRegConfig
 from lgps_jax.select import DEFAULT_VAE
 from lgps_jax.stall import restart_on_cpu_stall
-from lgps_jax.sweep import (ALL, SIZE_GROUPS, lgps_method, load_problem, logreg_method, padded_rows, random_method,
-                            run_loop, run_sweep, save_problem, with_implicit_negatives)
+from lgps_jax.sweep import (ALL, add_size_groups_argument, lgps_method, load_problem, logreg_method, padded_rows,
+                            random_method, run_loop, run_sweep, save_problem, with_implicit_negatives)
 
 PAPER = {"LGPS (paper, full Cornell)": [(16, 66.0), (68, 76.0), (80, 80.0), (344, 89.5)],
          "GR-ConvNet (paper)": [(68, 55.0)], "GG-CNN (paper)": [(68, 49.0)], "random (paper)": [(0, 29.0)]}
@@ -171,8 +171,7 @@ def main(argv=None, prog: str | None = None):
                     help="which methods also run as a Python loop for the speed ratio")
     ap.add_argument("--methods", default="LGPS,Ours-LR,random")
     ap.add_argument("--steady", action="store_true", help="time a second call of each (compile excluded)")
-    ap.add_argument("--size-groups", type=int, default=SIZE_GROUPS,
-                    help="groups of similar label counts the fits are padded in (1: all to the largest draw)")
+    add_size_groups_argument(ap)
     ap.add_argument("--out", default=str(REPO / "experiments" / "results"))
     ap.add_argument("--tag", default="cornell")
     label_jitter.add_arguments(ap)

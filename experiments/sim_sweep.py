@@ -47,7 +47,8 @@ from lgps_jax.demo import DemoConfig, parts_at
 from lgps_jax.encoding import encode_problem
 from lgps_jax.logreg import LogRegConfig
 from lgps_jax.stall import restart_on_cpu_stall
-from lgps_jax.sweep import ALL, lgps_method, logreg_method, random_method, run_sweep, with_implicit_negatives
+from lgps_jax.sweep import (ALL, add_size_groups_argument, lgps_method, logreg_method, padded_rows, random_method,
+                            run_sweep, with_implicit_negatives)
 
 PAPER = {"LGPS (paper, real dataset)": [(24, 74.0), (96, 93.57)], "GR-ConvNet (paper)": [(300, 75.0)],
          "GG-CNN (paper)": [(300, 60.0)]}
@@ -157,6 +158,7 @@ def main(argv=None):
     ap.add_argument("--budgets", nargs="+", default=None,
                     help="explicit budgets instead of the steps, e.g. 0 4 8 24 48 96 all")
     ap.add_argument("--once", action="store_true", help="time the first (compiling) call only; no repeat")
+    add_size_groups_argument(ap)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--gp-steps", type=int, default=gp.GPConfig.steps)
     gp.add_selection_argument(ap)
@@ -194,10 +196,11 @@ def main(argv=None):
     tol = DemoConfig().part_tolerance
     summary, timings, results, rule_ok, rule_part = {}, {}, {}, {}, {}
     for name, method in methods.items():
-        result, first = timed(run_sweep, method, problem, args.seed)
-        steady = first if args.once else timed(run_sweep, method, problem, args.seed)[1]
+        result, first = timed(run_sweep, method, problem, args.seed, args.size_groups)
+        steady = first if args.once else timed(run_sweep, method, problem, args.seed, args.size_groups)[1]
         timings[name] = {"sweep_first_call_seconds": first, "sweep_seconds": None if args.once else steady,
-                         "fits": int(problem.label_index.shape[0] * problem.label_index.shape[1])}
+                         "fits": int(problem.label_index.shape[0] * problem.label_index.shape[1]),
+                         "size_groups": args.size_groups, "padded_rows": padded_rows(problem, args.size_groups)}
         ok = np.zeros(result.correct.shape, bool)
         part = np.zeros(result.correct.shape, int)
         for r in range(problem.test_scenes.shape[0]):

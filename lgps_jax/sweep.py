@@ -15,6 +15,7 @@ the same fits, to compare selection rules.
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 from collections.abc import Callable
 from functools import partial
@@ -372,6 +373,12 @@ def padded_rows(problem: SweepProblem, size_groups: int = SIZE_GROUPS) -> int:
     """How many label rows the fits of ``problem`` compute, padding included, in ``size_groups`` groups."""
     rows = _draw_rows(problem)
     return int(sum(len(g) * max(1, int(rows[g].max())) for g in group_by_size(rows, size_groups)))
+
+
+def add_size_groups_argument(parser: argparse.ArgumentParser) -> None:
+    """``--size-groups N``: the ``size_groups`` of :func:`run_sweep` for a script."""
+    parser.add_argument("--size-groups", type=int, default=SIZE_GROUPS,
+                        help="groups of similar label counts the fits are padded in (1: all to the largest draw)")
 
 
 @partial(jax.jit, static_argnames=("method", "body"))
