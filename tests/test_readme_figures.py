@@ -453,6 +453,28 @@ def test_the_negatives_only_comparison_is_quoted():
             ) in " ".join(gp.selection_key.__doc__.split())
 
 
+def test_the_twenty_replicate_online_run_is_quoted():
+    run = json.loads((RESULTS / "online_20" / "online_20.json").read_text())
+    target = run["_meta"]["target_80"]
+    assert run["_meta"]["replicates"] == 20 and target["offline_labels"] == target["corrections"]
+
+    def at(mode, counts):
+        curve = run[mode]
+        return " / ".join(f"{curve['score_mean'][curve['labels'].index(n)]:.1f}" for n in counts)
+
+    counts = (2, 4, 6, 8)
+    assert (f"random labels and corrections both reach the level ({target['level']:.1f} %) after "
+            f"{target['corrections']:.0f} labels (ratio {target['corrections_ratio']:.1f}): corrections score "
+            f"{at('corrections', counts)} % at 2 / 4 / 6 / 8 labels against {at('offline (random labels)', counts)} %"
+            ) in FLAT["README.md"]
+    counts = (2, 4, 6, 8, 10, 20)
+    assert (f"corrections score {at('corrections', counts)} % at 2 / 4 / 6 / 8 / 10 / 20 labels, random labels "
+            f"{at('offline (random labels)', counts)} %") in FLAT["experiments/RESULTS.md"]
+    end, n = np.asarray(run["corrections"]["final_score"]), run["corrections"]["final_labels"]
+    assert (f"The stream ends at {end.mean():.1f} +- {end.std():.1f} % with {min(n)}-{max(n)} labels"
+            ) in FLAT["experiments/RESULTS.md"]
+
+
 def test_the_online_runs_are_quoted():
     runs = {name: json.loads((RESULTS / f"{name}.json").read_text()) for name in ("online", "online_sim")}
     readme = FLAT["README.md"]
