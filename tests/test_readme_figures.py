@@ -518,14 +518,54 @@ def test_the_default_sweep_speed_is_quoted():
     assert (f"it is {cpu['sweep_seconds']:.1f} s against {cpu['loop_seconds']:.1f} s on the CPU "
             f"({cpu['speedup']:.2f}x, both with their compilation)") in readme
     lgps = {name: m["timings"]["LGPS"] for name, m in gpu.items()}
-    assert (f"The GPU figures are of one padded size: {lgps['default']['sweep_seconds']:.2f} s against "
-            f"{lgps['default']['loop_seconds']:.2f} s on an H200 ({lgps['default']['speedup']:.1f}x, `--steady`") in readme
-    assert (f"the same H200 call {lgps['without']['sweep_seconds']:.2f} s against "
+    assert (f"An earlier H200 run at one size took {lgps['default']['sweep_seconds']:.2f} s against "
+            f"{lgps['default']['loop_seconds']:.2f} s ({lgps['default']['speedup']:.1f}x") in readme
+    assert (f"that H200 call {lgps['without']['sweep_seconds']:.2f} s against "
             f"{lgps['without']['loop_seconds']:.2f} s ({lgps['without']['speedup']:.1f}x") in readme
     quadratic = {name: m["timings"]["LGPS-quadratic"]["speedup"] for name, m in gpu.items()}
-    assert (f"| {cpu['speedup']:.2f}x CPU, {lgps['default']['speedup']:.1f}x H200; {quadratic['default']:.1f}x H200 "
-            "with the opt-in quadratic predictive |") in README  # at a glance
     assert f"on an H200: {quadratic['default']:.1f}x against {lgps['default']['speedup']:.1f}x" in readme
+
+
+def test_the_size_groups_gpu_speed_is_quoted():
+    """The H200 figures of four size groups against one size, both from one session's calls."""
+    runs = {(name, g): json.loads((RESULTS / "gpu" / "size_groups_h200" / f"{name}_g{g}_sweep.json").read_text())["_meta"]
+            for name in ("table", "every_budget") for g in (1, 4)}
+    cpu = json.loads((RESULTS / "cornell_sweep.json").read_text())["_meta"]["timings"]["LGPS"]
+    t = {key: meta["timings"] for key, meta in runs.items()}
+    for (name, g), meta in runs.items():
+        assert _card(meta) == "H200" and meta["implicit_negatives"] is not None
+        assert all(m["size_groups"] == g and m["includes_compile"] is False for m in t[name, g].values())
+    readme = FLAT["README.md"]
+
+    def pair(key, method="LGPS"):
+        m = t[key][method]
+        return f"{m['sweep_seconds']:.2f} s against {m['loop_seconds']:.2f} s ({m['speedup']:.1f}x)"
+
+    assert (f"the groups take {pair(('table', 4))}, where one padded size in the same session took "
+            f"{pair(('table', 1))}") in readme
+    assert f"Over every budget they take {pair(('every_budget', 4))}, one size {pair(('every_budget', 1))}" in readme
+    speed = {key: t[key]["LGPS"]["speedup"] for key in t}
+    quad = {key: t[key]["LGPS-quadratic"]["speedup"] for key in t}
+    assert (f"H200, {speed['table', 4]:.1f}x on the table and {speed['every_budget', 4]:.1f}x over every budget, against "
+            f"{speed['table', 1]:.1f}x and {speed['every_budget', 1]:.1f}x at one size in the same session (the quadratic "
+            f"form {quad['table', 4]:.1f}x and {quad['every_budget', 4]:.1f}x, against {quad['table', 1]:.1f}x and "
+            f"{quad['every_budget', 1]:.1f}x)") in readme
+    assert (f"| {cpu['speedup']:.2f}x CPU, {speed['table', 4]:.1f}x H200 ({speed['every_budget', 4]:.1f}x over every "
+            f"budget); {quad['table', 4]:.1f}x H200 with the opt-in quadratic predictive ({quad['every_budget', 4]:.1f}x) |"
+            ) in README  # at a glance
+    pairs = {name: json.loads((RESULTS / "gpu" / "size_groups_h200" / f"paired_{name}.json").read_text())["methods"]["LGPS"]
+             for name in ("table", "every_budget")}
+    p, e = pairs["table"], pairs["every_budget"]
+    assert (f"the same grasp in {p['same_grasp']} of {p['trials']:,}, {p['gained']} verdicts gained, {p['lost']} lost; "
+            f"every budget: {e['same_grasp']:,} of {e['trials']:,}, {e['gained']} and {e['lost']})") in readme
+    record = FLAT["experiments/RESULTS.md"]
+    for name, fits in (("table", 40), ("every_budget", 290)):
+        assert all(m["fits"] == fits for g in (1, 4) for m in t[name, g].values())
+        lead = "table (40 fits), vmapped against looped" if name == "table" else "every budget (290 fits)"
+        assert f"{lead}: LGPS {pair((name, 4))}" in record
+        assert f"LGPS-quadratic {pair((name, 4), 'LGPS-quadratic')}" in record
+    full = json.loads((RESULTS / "gpu" / "size_groups_h200" / "every_budget_g4_sweep.json").read_text())["LGPS"]["340"]
+    assert f"in four groups an H200 gives {full['mean']:.1f} %" in readme
 
 
 def test_the_size_groups_speed_and_choices_are_quoted():
