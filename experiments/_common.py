@@ -152,24 +152,29 @@ PREDICTION_FIELDS = ("method", "budget", "replicate", "scene", "x", "y", "theta"
 def read_prediction_rows(path: str | Path) -> list[dict]:
     """The rows of a ``*_predictions.jsonl`` file (or ``.gz``) that the sweeps write, one dict per line.
 
-    Raises ``ValueError`` naming the file and line of a row that is not JSON or lacks one of
-    ``PREDICTION_FIELDS``.
+    Raises ``ValueError`` naming the file, and the line of a row that is not JSON or lacks one of
+    ``PREDICTION_FIELDS``; also for a file that is absent or cannot be read (a truncated gzip).
     """
     path = Path(path)
+    expected = f"the JSON lines with {', '.join(PREDICTION_FIELDS)} that experiments/cornell_sweep.py writes"
+    if not path.is_file():
+        raise ValueError(f"{path}: no such file; expected {expected}")
     opener = gzip.open if path.suffix == ".gz" else open
     rows = []
-    with opener(path, "rt") as f:
-        for number, line in enumerate(f, 1):
-            if not line.strip():
-                continue
-            try:
-                row = json.loads(line)
-                if not isinstance(row, dict) or any(k not in row for k in PREDICTION_FIELDS):
-                    raise ValueError(f"got {line.strip()[:80]}")
-            except ValueError as e:  # json.JSONDecodeError included
-                raise ValueError(f"{path}:{number}: not a prediction row ({e}); expected the JSON lines with "
-                                 f"{', '.join(PREDICTION_FIELDS)} that experiments/cornell_sweep.py writes") from e
-            rows.append(row)
+    try:
+        with opener(path, "rt") as f:
+            for number, line in enumerate(f, 1):
+                if not line.strip():
+                    continue
+                try:
+                    row = json.loads(line)
+                    if not isinstance(row, dict) or any(k not in row for k in PREDICTION_FIELDS):
+                        raise ValueError(f"got {line.strip()[:80]}")
+                except ValueError as e:  # json.JSONDecodeError included
+                    raise ValueError(f"{path}:{number}: not a prediction row ({e}); expected {expected}") from e
+                rows.append(row)
+    except (OSError, EOFError, UnicodeDecodeError) as e:  # gzip.BadGzipFile is an OSError
+        raise ValueError(f"{path}: cannot be read ({e}); expected {expected}") from e
     return rows
 
 

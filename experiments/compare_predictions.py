@@ -79,8 +79,11 @@ def main(argv=None) -> None:
     ap.add_argument("--b-methods", default=None, help="B's method for each of --methods (default: the same)")
     ap.add_argument("--out", type=Path, default=None, help="JSON of the counts")
     args = ap.parse_args(argv)
-    counts = paired_counts(read_predictions(args.a), read_predictions(args.b), args.methods.split(","),
-                           args.b_methods.split(",") if args.b_methods else None)
+    try:
+        counts = paired_counts(read_predictions(args.a), read_predictions(args.b), args.methods.split(","),
+                               args.b_methods.split(",") if args.b_methods else None)
+    except ValueError as e:
+        ap.error(str(e))
     for method, c in counts.items():
         print(f"{method}: {c['trials']} paired choices, the same grasp in {c['same_grasp']}, B right where A "
               f"wrong {c['gained']}, A right where B wrong {c['lost']}, sign test p = {c['sign_test_p']:.2g}")

@@ -126,7 +126,10 @@ def main(argv=None) -> None:
     ap.add_argument("--out", type=Path, default=REPO / "experiments" / "results" / "failure_report.json")
     args = ap.parse_args(argv)
     methods = set(args.methods.split(","))
-    every_row = read_prediction_rows(args.predictions)
+    try:
+        every_row = read_prediction_rows(args.predictions)
+    except ValueError as e:
+        ap.error(str(e))
     present = {r["method"] for r in every_row}
     if missing := sorted(methods - present):
         ap.error(f"--methods: {missing} not in {args.predictions}; it holds {sorted(present)}")
