@@ -548,7 +548,7 @@ def test_the_size_groups_gpu_speed_is_quoted():
     quad = {key: t[key]["LGPS-quadratic"]["speedup"] for key in t}
     assert (f"H200, {speed['table', 4]:.1f}x on the table and {speed['every_budget', 4]:.1f}x over every budget, against "
             f"{speed['table', 1]:.1f}x and {speed['every_budget', 1]:.1f}x at one size in the same session (the quadratic "
-            f"form {quad['table', 4]:.1f}x and {quad['every_budget', 4]:.1f}x, against {quad['table', 1]:.1f}x and "
+            f"form, whose vmapped call they hardly change, {quad['table', 4]:.1f}x and {quad['every_budget', 4]:.1f}x, against {quad['table', 1]:.1f}x and "
             f"{quad['every_budget', 1]:.1f}x)") in readme
     assert (f"| {cpu['speedup']:.2f}x CPU, {speed['table', 4]:.1f}x H200 ({speed['every_budget', 4]:.1f}x over every "
             f"budget); {quad['table', 4]:.1f}x H200 with the opt-in quadratic predictive ({quad['every_budget', 4]:.1f}x) |"
