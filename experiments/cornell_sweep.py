@@ -42,6 +42,7 @@ from experiments._common import (REPO, experiment_encoder, finish_percent_plot, 
                                  parse_budgets, scene_candidates, smallest_pool)
 from lgps_jax import gp, implicit_negatives, label_jitter
 from lgps_jax.choices import field_choices
+from lgps_jax.data.errors import DataError
 from lgps_jax.encoding import encode_problem
 from lgps_jax.logreg import LogRegConfig
 from lgps_jax.select import DEFAULT_VAE
@@ -190,7 +191,10 @@ def main(argv=None, prog: str | None = None):
 
     info = {}
     if args.problem:
-        problem = load_problem(args.problem)
+        try:
+            problem = load_problem(args.problem)
+        except DataError as e:
+            ap.error(str(e))
         with np.load(args.problem) as f:
             scene_ids = list(f["scene_ids"]) if "scene_ids" in f.files else None
     else:

@@ -35,6 +35,7 @@ import numpy as np
 from experiments._common import REPO, finish_percent_plot, machine_info
 from experiments.selection_rules import gp_outputs_method
 from lgps_jax import gp
+from lgps_jax.data.errors import DataError
 from lgps_jax.stall import restart_on_cpu_stall
 from lgps_jax.sweep import SweepProblem, candidate_correct, load_problem, run_scores
 
@@ -131,7 +132,11 @@ def main(argv=None):
     args = ap.parse_args(argv)
 
     sizes = [int(s) for s in args.sizes.split(",")]
-    problem = negative_draws(load_problem(args.problem), sizes, args.draws, args.seed)
+    try:
+        loaded = load_problem(args.problem)
+    except DataError as e:
+        ap.error(str(e))
+    problem = negative_draws(loaded, sizes, args.draws, args.seed)
     outputs, openings = run_scores(gp_outputs_method(), problem, args.seed)
     result = judge(problem, outputs, candidate_correct(problem, openings), sizes, args.draws)
     for name, r in result.items():

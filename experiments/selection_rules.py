@@ -39,6 +39,7 @@ import numpy as np
 
 from experiments._common import REPO, finish_percent_plot, machine_info, sign_test_p
 from lgps_jax import gp
+from lgps_jax.data.errors import DataError
 from lgps_jax.metrics import angle_difference
 from lgps_jax.stall import restart_on_cpu_stall
 from lgps_jax.sweep import ALL, candidate_correct, load_problem, run_scores
@@ -176,7 +177,10 @@ def main(argv=None):
         result = pool([run["rules"] for run in runs])
         meta = {"pooled": [run["_meta"] for run in runs]}
     else:
-        problem = load_problem(args.problem)
+        try:
+            problem = load_problem(args.problem)
+        except DataError as e:
+            ap.error(str(e))
         outputs, openings = run_scores(gp_outputs_method(), problem, args.seed)
         result = judge(problem, outputs, candidate_correct(problem, openings))
         meta = {"problem": str(args.problem), "seed": args.seed}

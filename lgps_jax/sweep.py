@@ -17,14 +17,17 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import zipfile
 from collections.abc import Callable
 from functools import partial
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from lgps_jax import gp
+from lgps_jax.data.errors import DataError
 from lgps_jax.data.split import draw_label_sets, label_pool, object_split
 from lgps_jax.geometry import DEFAULT_HEIGHT
 from lgps_jax.implicit_negatives import ImplicitNegatives, matches_each, negatives
@@ -455,9 +458,25 @@ def save_problem(problem: SweepProblem, path) -> None:
 
 
 def load_problem(path) -> SweepProblem:
-    """Reads a problem written by :func:`save_problem`."""
-    with np.load(path) as f:
-        missing = {field.name for field in dataclasses.fields(SweepProblem)} - set(f.files)
-        if missing:
-            raise ValueError(f"sweep problem {path} lacks arrays {sorted(missing)}; expected a save_problem file")
-        return SweepProblem(**{field.name: f[field.name] for field in dataclasses.fields(SweepProblem)})
+    """Reads a problem written by :func:`save_problem`.
+
+    Raises :class:`DataError` naming the file when it is absent, not an ``.npz`` (or truncated), or
+    lacks one of the problem's arrays.
+    """
+    names = [field.name for field in dataclasses.fields(SweepProblem)]
+    expected = "expected a save_problem .npz"
+    if not Path(path).is_file():
+        raise DataError(f"sweep problem {path}: no such file; {expected}")
+    try:
+        archive = np.load(path)
+        if not isinstance(archive, np.lib.npyio.NpzFile):
+            raise ValueError(f"holds one {type(archive).__name__}, not an archive of arrays")
+        with archive:
+            missing = set(names) - set(archive.files)
+            if missing:
+                raise DataError(f"sweep problem {path} lacks arrays {sorted(missing)}; {expected}")
+            return SweepProblem(**{name: archive[name] for name in names})
+    except DataError:
+        raise
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as e:  # np.load's ways of refusing a file
+        raise DataError(f"sweep problem {path} cannot be read ({e}); {expected}") from e

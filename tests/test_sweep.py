@@ -14,6 +14,7 @@ import pytest
 
 from lgps_jax import gp
 from lgps_jax.data import label_pool, load_cornell
+from lgps_jax.data.errors import DataError
 from lgps_jax.label_jitter import LabelJitter, jitter_grasps
 from lgps_jax.metrics import rectangle_match
 from lgps_jax.online import OnlineConfig
@@ -179,8 +180,25 @@ def test_problem_round_trip(problem, tmp_path):
     np.testing.assert_array_equal(q.label_index, p.label_index)
     np.save(tmp_path / "bad.npy", np.zeros(3))
     np.savez(tmp_path / "bad.npz", x=np.zeros(3))
-    with pytest.raises(ValueError, match="lacks arrays"):
+    with pytest.raises(DataError, match="lacks arrays"):
         load_problem(tmp_path / "bad.npz")
+    truncated = tmp_path / "truncated.npz"
+    truncated.write_bytes((tmp_path / "p.npz").read_bytes()[:200])
+    for path, reason in ((tmp_path / "absent.npz", "no such file"), (truncated, "cannot be read"),
+                         (tmp_path / "bad.npy", "cannot be read")):
+        with pytest.raises(DataError, match=f"sweep problem {re.escape(str(path))}:? {reason}"):
+            load_problem(path)
+
+
+@pytest.mark.parametrize("script", ["cornell_sweep", "selection_rules", "negatives_only"])
+def test_the_problem_scripts_refuse_an_absent_problem_file_by_name(script, tmp_path, capsys):
+    import importlib
+
+    absent = tmp_path / "absent.npz"
+    with pytest.raises(SystemExit) as stop:
+        importlib.import_module(f"experiments.{script}").main(["--problem", str(absent)])
+    err = capsys.readouterr().err
+    assert stop.value.code == 2 and f"sweep problem {absent}: no such file" in err and "Traceback" not in err
 
 
 def test_label_copies_bring_every_code_of_each_drawn_label(problem):
