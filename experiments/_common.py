@@ -2,18 +2,34 @@
 
 from __future__ import annotations
 
+import contextlib
 import gzip
 import json
 import platform
+import sys
 import time
 import warnings
 import zlib
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 
+from lgps_jax.data.errors import DataError
+
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_CORNELL = REPO.parent / "shared" / "data" / "cornell"
+
+
+@contextlib.contextmanager
+def bad_input_exits() -> Iterator[None]:
+    """For a script's entry point: bad input (a ``DataError``: an absent folder, a corrupt or wrong file)
+    ends the script with its message and exit status 1, as ``lgps`` commands do, not a traceback."""
+    try:
+        yield
+    except DataError as e:
+        print(f"{Path(sys.argv[0]).stem}: error: {e}", file=sys.stderr)
+        raise SystemExit(1) from None
 
 
 def load_scenes(root: str | Path | None = None, pack: str | Path | None = None):
@@ -152,13 +168,14 @@ PREDICTION_FIELDS = ("method", "budget", "replicate", "scene", "x", "y", "theta"
 def read_prediction_rows(path: str | Path) -> list[dict]:
     """The rows of a ``*_predictions.jsonl`` file (or ``.gz``) that the sweeps write, one dict per line.
 
-    Raises ``ValueError`` naming the file, and the line of a row that is not JSON or lacks one of
-    ``PREDICTION_FIELDS``; also for a file that is absent or cannot be read (a truncated gzip).
+    Raises ``DataError`` (a ``ValueError``) naming the file, and the line of a row that is not JSON or
+    lacks one of ``PREDICTION_FIELDS``; also for a file that is absent or cannot be read (a truncated gzip).
     """
+
     path = Path(path)
     expected = f"the JSON lines with {', '.join(PREDICTION_FIELDS)} that experiments/cornell_sweep.py writes"
     if not path.is_file():
-        raise ValueError(f"{path}: no such file; expected {expected}")
+        raise DataError(f"{path}: no such file; expected {expected}")
     opener = gzip.open if path.suffix == ".gz" else open
     rows = []
     try:
@@ -171,10 +188,10 @@ def read_prediction_rows(path: str | Path) -> list[dict]:
                     if not isinstance(row, dict) or any(k not in row for k in PREDICTION_FIELDS):
                         raise ValueError(f"got {line.strip()[:80]}")
                 except ValueError as e:  # json.JSONDecodeError included
-                    raise ValueError(f"{path}:{number}: not a prediction row ({e}); expected {expected}") from e
+                    raise DataError(f"{path}:{number}: not a prediction row ({e}); expected {expected}") from e
                 rows.append(row)
     except (OSError, EOFError, UnicodeDecodeError) as e:  # gzip.BadGzipFile is an OSError
-        raise ValueError(f"{path}: cannot be read ({e}); expected {expected}") from e
+        raise DataError(f"{path}: cannot be read ({e}); expected {expected}") from e
     return rows
 
 

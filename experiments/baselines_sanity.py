@@ -43,7 +43,7 @@ from lgps_jax.data.pack import load_pack
 from lgps_jax.data.errors import DataWarning
 from lgps_jax.metrics import rectangle_match
 
-from experiments._common import machine_info
+from experiments._common import bad_input_exits, machine_info
 
 PUBLISHED = {"grconvnet": 0.977, "ggcnn": 0.73}
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -264,4 +264,5 @@ def main(argv=None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    with bad_input_exits():
+        main()

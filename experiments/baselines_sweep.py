@@ -38,7 +38,7 @@ import lgps_jax  # noqa: F401  (XLA flags before jax)
 import jax
 import numpy as np
 
-from experiments._common import REPO, load_scenes, machine_info, parse_budgets, scene_candidates
+from experiments._common import REPO, bad_input_exits, load_scenes, machine_info, parse_budgets, scene_candidates
 from experiments.cornell_sweep import budget_key, plot, summarise
 from lgps_jax.baselines import BaselineConfig, Labels, fit_and_predict
 from lgps_jax.baselines.cnn_ablation import CNNConfig, fit_and_select
@@ -378,4 +378,5 @@ def merge_folders(folders: list[Path], out: Path) -> dict:
 
 
 if __name__ == "__main__":
-    main()
+    with bad_input_exits():
+        main()

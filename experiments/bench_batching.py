@@ -36,7 +36,7 @@ import jax.scipy as jsp
 import matplotlib
 import numpy as np
 
-from experiments._common import first_and_median_seconds, machine_info
+from experiments._common import bad_input_exits, first_and_median_seconds, machine_info
 from lgps_jax import gp
 from lgps_jax.choices import field_choices
 
@@ -167,4 +167,5 @@ def main(argv=None) -> dict:
 
 
 if __name__ == "__main__":
-    main()
+    with bad_input_exits():
+        main()

@@ -24,7 +24,7 @@ import jax.numpy as jnp
 import matplotlib
 import numpy as np
 
-from experiments._common import first_and_median_seconds, machine_info
+from experiments._common import bad_input_exits, first_and_median_seconds, machine_info
 from lgps_jax import gp
 
 matplotlib.use("Agg")
@@ -90,4 +90,5 @@ def main(argv=None) -> dict:
 
 
 if __name__ == "__main__":
-    main()
+    with bad_input_exits():
+        main()

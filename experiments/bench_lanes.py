@@ -90,7 +90,7 @@ def main(argv=None):
         print(json.dumps(worker(args.worker, args.steps, args.tiny, args.barrier, int(args.lanes))), flush=True)
         return None
 
-    from experiments._common import machine_info
+    from experiments._common import bad_input_exits, machine_info
 
     lanes = [int(n) for n in args.lanes.split(",")]
     results = {}
@@ -115,4 +115,5 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    with bad_input_exits():
+        main()

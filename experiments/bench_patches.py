@@ -38,7 +38,7 @@ import tifffile
 
 from lgps_jax.patches import PatchConfig, extract_patches, make_image7
 
-from experiments._common import machine_info
+from experiments._common import bad_input_exits, machine_info
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -243,4 +243,5 @@ def main():
 
 
 if __name__ == "__main__":
-    main()
+    with bad_input_exits():
+        main()

@@ -39,7 +39,7 @@ from lgps_jax.sim.rollout import make_rollout_mjx, rollout_c, rollout_mjx  # noq
 from lgps_jax.sim.rules import extent, part_grasps  # noqa: E402
 from lgps_jax.sim.scene import build_scene  # noqa: E402
 
-from experiments._common import machine_info  # noqa: E402
+from experiments._common import bad_input_exits, machine_info  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results"
 
@@ -140,4 +140,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    with bad_input_exits():
+        main()

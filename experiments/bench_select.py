@@ -40,7 +40,7 @@ import jax.numpy as jnp
 import matplotlib
 import numpy as np
 
-from experiments._common import REPO, load_scenes, machine_info, scene_candidates, scene_seed
+from experiments._common import REPO, bad_input_exits, load_scenes, machine_info, scene_candidates, scene_seed
 from experiments.bench_patches import cv2_loop_full
 from lgps_jax.candidates import CandidateConfig, cornell_background_dir, generate
 from lgps_jax.data import draw_labels, label_pool
@@ -215,4 +215,5 @@ def main(argv=None) -> dict:
 
 
 if __name__ == "__main__":
-    main()
+    with bad_input_exits():
+        main()

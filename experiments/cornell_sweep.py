@@ -38,11 +38,10 @@ import lgps_jax  # noqa: F401  (XLA flags before jax)
 import jax
 import numpy as np
 
-from experiments._common import (REPO, experiment_encoder, finish_percent_plot, load_scenes, machine_info,
-                                 parse_budgets, scene_candidates, smallest_pool)
+from experiments._common import (REPO, bad_input_exits, experiment_encoder, finish_percent_plot, load_scenes,
+                                 machine_info, parse_budgets, scene_candidates, smallest_pool)
 from lgps_jax import gp, implicit_negatives, label_jitter
 from lgps_jax.choices import field_choices
-from lgps_jax.data.errors import DataError
 from lgps_jax.encoding import encode_problem
 from lgps_jax.logreg import LogRegConfig
 from lgps_jax.select import DEFAULT_VAE
@@ -191,10 +190,7 @@ def main(argv=None, prog: str | None = None):
 
     info = {}
     if args.problem:
-        try:
-            problem = load_problem(args.problem)
-        except DataError as e:
-            ap.error(str(e))
+        problem = load_problem(args.problem)
         with np.load(args.problem) as f:
             scene_ids = list(f["scene_ids"]) if "scene_ids" in f.files else None
     else:
@@ -243,5 +239,5 @@ def main(argv=None, prog: str | None = None):
 
 
 if __name__ == "__main__":
-    with restart_on_cpu_stall():
+    with restart_on_cpu_stall(), bad_input_exits():
         main()

@@ -29,7 +29,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from experiments._common import DEFAULT_CORNELL, REPO, load_scenes, machine_info, scene_candidates
+from experiments._common import DEFAULT_CORNELL, REPO, bad_input_exits, load_scenes, machine_info, scene_candidates
 from lgps_jax.gp import mean_pair_distance
 from lgps_jax.select import DEFAULT_VAE, encode_scene_grasps, load_encoder
 
@@ -99,4 +99,5 @@ def main(argv=None) -> dict:
 
 
 if __name__ == "__main__":
-    main()
+    with bad_input_exits():
+        main()

@@ -27,7 +27,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from experiments._common import DEFAULT_CORNELL, REPO, load_scenes, read_prediction_rows
+from experiments._common import DEFAULT_CORNELL, REPO, bad_input_exits, load_scenes, read_prediction_rows
 from lgps_jax.data.cornell import objects_csv, read_object_names
 from lgps_jax.metrics import angle_difference, rectangle_match
 from lgps_jax.sweep import pad_rows
@@ -126,10 +126,7 @@ def main(argv=None) -> None:
     ap.add_argument("--out", type=Path, default=REPO / "experiments" / "results" / "failure_report.json")
     args = ap.parse_args(argv)
     methods = set(args.methods.split(","))
-    try:
-        every_row = read_prediction_rows(args.predictions)
-    except ValueError as e:
-        ap.error(str(e))
+    every_row = read_prediction_rows(args.predictions)
     present = {r["method"] for r in every_row}
     if missing := sorted(methods - present):
         ap.error(f"--methods: {missing} not in {args.predictions}; it holds {sorted(present)}")
@@ -156,4 +153,5 @@ def main(argv=None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    with bad_input_exits():
+        main()

@@ -43,7 +43,7 @@ from lgps_jax.data import load_cornell
 from lgps_jax.geometry import DEFAULT_HEIGHT, grasp_to_rect, with_size
 from lgps_jax.metrics import rectangle_match
 
-from experiments._common import machine_info
+from experiments._common import bad_input_exits, machine_info
 
 REPO = Path(__file__).resolve().parents[1]
 # Candidates are padded to a multiple of this and labels to MAX_LABELS, so the metric compiles once.
@@ -186,4 +186,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    with bad_input_exits():
+        main()

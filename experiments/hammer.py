@@ -33,7 +33,7 @@ import lgps_jax.sim  # noqa: F401  (MUJOCO_GL before mujoco)  # isort: skip
 import numpy as np
 import tqdm
 
-from experiments._common import REPO, experiment_encoder, machine_info
+from experiments._common import REPO, bad_input_exits, experiment_encoder, machine_info
 from lgps_jax import gp, label_jitter
 from lgps_jax.demo import (METHODS, DemoConfig, auto_backend, contact_sheet, default_vae, run_trial, summary,
                            table)
@@ -134,4 +134,5 @@ def main(argv=None) -> dict:
 
 
 if __name__ == "__main__":
-    main()
+    with bad_input_exits():
+        main()

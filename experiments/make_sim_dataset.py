@@ -23,7 +23,7 @@ import tqdm
 from lgps_jax.data import load_cornell
 from lgps_jax.sim.dataset import DatasetConfig, write_dataset
 
-from experiments._common import machine_info
+from experiments._common import bad_input_exits, machine_info
 
 RESULTS = Path(__file__).resolve().parent / "results"
 
@@ -71,4 +71,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    with bad_input_exits():
+        main()

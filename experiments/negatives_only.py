@@ -32,10 +32,9 @@ from pathlib import Path
 import lgps_jax  # noqa: F401  (XLA flags before jax)
 import numpy as np
 
-from experiments._common import REPO, finish_percent_plot, machine_info
+from experiments._common import REPO, bad_input_exits, finish_percent_plot, machine_info
 from experiments.selection_rules import gp_outputs_method
 from lgps_jax import gp
-from lgps_jax.data.errors import DataError
 from lgps_jax.stall import restart_on_cpu_stall
 from lgps_jax.sweep import SweepProblem, candidate_correct, load_problem, run_scores
 
@@ -132,11 +131,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
 
     sizes = [int(s) for s in args.sizes.split(",")]
-    try:
-        loaded = load_problem(args.problem)
-    except DataError as e:
-        ap.error(str(e))
-    problem = negative_draws(loaded, sizes, args.draws, args.seed)
+    problem = negative_draws(load_problem(args.problem), sizes, args.draws, args.seed)
     outputs, openings = run_scores(gp_outputs_method(), problem, args.seed)
     result = judge(problem, outputs, candidate_correct(problem, openings), sizes, args.draws)
     for name, r in result.items():
@@ -151,5 +146,5 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    with restart_on_cpu_stall():
+    with restart_on_cpu_stall(), bad_input_exits():
         main()

@@ -35,8 +35,8 @@ from pathlib import Path
 import lgps_jax  # noqa: F401  (XLA flags before jax)
 import numpy as np
 
-from experiments._common import (DEFAULT_CORNELL, REPO, experiment_encoder, finish_percent_plot, load_scenes,
-                                 machine_info, scene_candidates, sim_camera, smallest_pool)
+from experiments._common import (DEFAULT_CORNELL, REPO, bad_input_exits, experiment_encoder, finish_percent_plot,
+                                 load_scenes, machine_info, scene_candidates, sim_camera, smallest_pool)
 from lgps_jax import gp, online
 from lgps_jax.choices import field_choices
 from lgps_jax.encoding import encode_problem
@@ -231,5 +231,5 @@ def main(argv=None) -> dict:
 
 
 if __name__ == "__main__":
-    with restart_on_cpu_stall():
+    with restart_on_cpu_stall(), bad_input_exits():
         main()

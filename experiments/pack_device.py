@@ -38,7 +38,7 @@ import sys
 import tarfile
 from pathlib import Path
 
-from experiments._common import DEFAULT_CORNELL, REPO, load_scenes, scene_candidates, sim_camera
+from experiments._common import DEFAULT_CORNELL, REPO, bad_input_exits, load_scenes, scene_candidates, sim_camera
 from lgps_jax.candidates import cornell_background_dir
 
 # gpjax 1.0.0 declares jax<0.11 while the device has jax 0.11.2, hence wheels installed --no-deps.
@@ -114,4 +114,5 @@ def main(argv=None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    with bad_input_exits():
+        main()

@@ -28,7 +28,7 @@ import lgps_jax.sim  # noqa: F401  (MUJOCO_GL before mujoco)  # isort: skip
 import jax
 import numpy as np
 
-from experiments._common import REPO, load_scenes, machine_info
+from experiments._common import REPO, bad_input_exits, load_scenes, machine_info
 from experiments.sim_sweep import on_rule, scene_parts
 from lgps_jax.demo import DemoConfig, make_executor
 from lgps_jax.sim.camera import Camera
@@ -141,4 +141,5 @@ def plot(payload: dict, path: Path) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    with bad_input_exits():
+        main()

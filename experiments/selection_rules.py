@@ -37,9 +37,8 @@ import lgps_jax  # noqa: F401  (XLA flags before jax)
 import jax.numpy as jnp
 import numpy as np
 
-from experiments._common import REPO, finish_percent_plot, machine_info, sign_test_p
+from experiments._common import REPO, bad_input_exits, finish_percent_plot, machine_info, sign_test_p
 from lgps_jax import gp
-from lgps_jax.data.errors import DataError
 from lgps_jax.metrics import angle_difference
 from lgps_jax.stall import restart_on_cpu_stall
 from lgps_jax.sweep import ALL, candidate_correct, load_problem, run_scores
@@ -177,10 +176,7 @@ def main(argv=None):
         result = pool([run["rules"] for run in runs])
         meta = {"pooled": [run["_meta"] for run in runs]}
     else:
-        try:
-            problem = load_problem(args.problem)
-        except DataError as e:
-            ap.error(str(e))
+        problem = load_problem(args.problem)
         outputs, openings = run_scores(gp_outputs_method(), problem, args.seed)
         result = judge(problem, outputs, candidate_correct(problem, openings))
         meta = {"problem": str(args.problem), "seed": args.seed}
@@ -194,5 +190,5 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    with restart_on_cpu_stall():
+    with restart_on_cpu_stall(), bad_input_exits():
         main()

@@ -38,8 +38,8 @@ import lgps_jax.sim  # noqa: F401  (MUJOCO_GL before mujoco)  # isort: skip
 
 import numpy as np
 
-from experiments._common import (REPO, experiment_encoder, finish_percent_plot, load_scenes, machine_info,
-                                 parse_budgets, scene_candidates, scene_parts, sim_camera, smallest_pool)
+from experiments._common import (REPO, bad_input_exits, experiment_encoder, finish_percent_plot, load_scenes,
+                                 machine_info, parse_budgets, scene_candidates, scene_parts, sim_camera, smallest_pool)
 from experiments.cornell_sweep import summarise, timed, write_predictions
 from lgps_jax import gp, implicit_negatives, label_jitter
 from lgps_jax.candidates import CandidateConfig, segment
@@ -232,5 +232,5 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    with restart_on_cpu_stall():
+    with restart_on_cpu_stall(), bad_input_exits():
         main()

@@ -21,7 +21,7 @@ import lgps_jax  # noqa: F401  (XLA flags before jax)
 import jax.numpy as jnp
 import numpy as np
 
-from experiments._common import REPO, load_scenes, machine_info, scene_candidates, sim_camera
+from experiments._common import REPO, bad_input_exits, load_scenes, machine_info, scene_candidates, sim_camera
 from lgps_jax.patches import PatchConfig, extract_patches, make_image7
 from lgps_jax.vae import VAEConfig, reconstruct
 from lgps_jax.vae_training import TrainConfig, train_vae, save_model
@@ -141,4 +141,5 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    with bad_input_exits():
+        main()

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import gzip
 import json
+import re
 
 import pytest
 
 from experiments.compare_predictions import Choice, main, paired_counts, read_predictions
+from lgps_jax.data.errors import DataError
 
 
 def _rows(correct: list[bool], budget: str = "10", grasp=(1.0, 2.0, 0.5)) -> dict:
@@ -60,7 +62,7 @@ def test_reads_gzip_and_names_the_bad_line(tmp_path):
         read_predictions(bad)
 
 
-def test_an_absent_or_truncated_file_is_a_usage_error_naming_it(tmp_path, capsys):
+def test_an_absent_or_truncated_file_is_refused_by_name(tmp_path):
     row = {"method": "LGPS", "budget": "10", "replicate": 0, "scene": "pcd0100", "x": 200, "y": 150.5,
            "theta": 0.25, "correct": True}
     good = tmp_path / "p.jsonl"
@@ -68,8 +70,5 @@ def test_an_absent_or_truncated_file_is_a_usage_error_naming_it(tmp_path, capsys
     truncated = tmp_path / "t.jsonl.gz"
     truncated.write_bytes(gzip.compress((json.dumps(row) + "\n").encode())[:-12])
     for broken, reason in ((tmp_path / "absent.jsonl", "no such file"), (truncated, "cannot be read")):
-        with pytest.raises(SystemExit) as stop:
+        with pytest.raises(DataError, match=f"{re.escape(str(broken))}: {reason}"):
             main([str(good), str(broken)])
-        assert stop.value.code == 2
-        err = capsys.readouterr().err
-        assert f"{broken}: {reason}" in err and "Traceback" not in err

@@ -190,17 +190,6 @@ def test_problem_round_trip(problem, tmp_path):
             load_problem(path)
 
 
-@pytest.mark.parametrize("script", ["cornell_sweep", "selection_rules", "negatives_only"])
-def test_the_problem_scripts_refuse_an_absent_problem_file_by_name(script, tmp_path, capsys):
-    import importlib
-
-    absent = tmp_path / "absent.npz"
-    with pytest.raises(SystemExit) as stop:
-        importlib.import_module(f"experiments.{script}").main(["--problem", str(absent)])
-    err = capsys.readouterr().err
-    assert stop.value.code == 2 and f"sweep problem {absent}: no such file" in err and "Traceback" not in err
-
-
 def test_label_copies_bring_every_code_of_each_drawn_label(problem):
     scenes, p = problem
     pool = label_pool(scenes, np.arange(len(scenes)))

@@ -1,0 +1,47 @@
+"""Experiment scripts end on bad input with the message and exit status 1, never a traceback."""
+
+from __future__ import annotations
+
+import ast
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from experiments._common import REPO, bad_input_exits
+from lgps_jax.data.errors import DataError
+
+SCRIPTS = sorted(p for p in (REPO / "experiments").glob("*.py") if not p.name.startswith("_"))
+
+
+def test_bad_input_exits_with_the_message_and_status_1(capsys, monkeypatch):
+    monkeypatch.setattr(sys, "argv", ["experiments/some_script.py"])
+    with pytest.raises(SystemExit) as stop, bad_input_exits():
+        raise DataError("/data/x.npz: no such file; expected a save_problem .npz")
+    assert stop.value.code == 1
+    assert capsys.readouterr().err == "some_script: error: /data/x.npz: no such file; expected a save_problem .npz\n"
+    with pytest.raises(KeyError), bad_input_exits():  # a bug stays a traceback
+        raise KeyError("not bad input")
+
+
+@pytest.mark.parametrize("script", SCRIPTS, ids=lambda p: p.stem)
+def test_every_script_runs_its_main_under_bad_input_exits(script: Path):
+    tree = ast.parse(script.read_text())
+    entry = [node for node in tree.body if isinstance(node, ast.If) and "__main__" in ast.unparse(node.test)]
+    assert len(entry) == 1, f"{script.name}: no `if __name__ == '__main__':` block"
+    withs = [node for node in ast.walk(entry[0]) if isinstance(node, ast.With)]
+    assert any("bad_input_exits()" in ast.unparse(item.context_expr) for w in withs for item in w.items), \
+        f"{script.name}: main() is not run under experiments._common.bad_input_exits()"
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["experiments.compare_predictions", "absent_a.jsonl", "absent_b.jsonl"], "absent_a.jsonl: no such file"),
+    (["experiments.cornell_sweep", "--problem", "absent.npz"], "sweep problem absent.npz: no such file"),
+])
+def test_a_script_run_on_a_missing_file_says_so(argv, message, tmp_path):
+    done = subprocess.run([sys.executable, "-m", *argv], capture_output=True, text=True, timeout=300, cwd=tmp_path,
+                          env={**os.environ, "PYTHONPATH": str(REPO)})
+    assert done.returncode == 1, done.stderr
+    assert f"{argv[0].split('.')[-1]}: error: {message}" in done.stderr and "Traceback" not in done.stderr
