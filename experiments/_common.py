@@ -171,7 +171,6 @@ def read_prediction_rows(path: str | Path) -> list[dict]:
     Raises ``DataError`` (a ``ValueError``) naming the file, and the line of a row that is not JSON or
     lacks one of ``PREDICTION_FIELDS``; also for a file that is absent or cannot be read (a truncated gzip).
     """
-
     path = Path(path)
     expected = f"the JSON lines with {', '.join(PREDICTION_FIELDS)} that experiments/cornell_sweep.py writes"
     if not path.is_file():
