@@ -25,7 +25,7 @@ import tempfile
 import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
+from experiments._common import REPO, bad_input_exits, machine_info
 
 
 def worker(arch: str, steps: int, tiny: bool, barrier: Path, lanes: int) -> dict:
@@ -89,8 +89,6 @@ def main(argv=None):
     if args.worker:
         print(json.dumps(worker(args.worker, args.steps, args.tiny, args.barrier, int(args.lanes))), flush=True)
         return None
-
-    from experiments._common import bad_input_exits, machine_info
 
     lanes = [int(n) for n in args.lanes.split(",")]
     results = {}

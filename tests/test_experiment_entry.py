@@ -34,6 +34,9 @@ def test_every_script_runs_its_main_under_bad_input_exits(script: Path):
     withs = [node for node in ast.walk(entry[0]) if isinstance(node, ast.With)]
     assert any("bad_input_exits()" in ast.unparse(item.context_expr) for w in withs for item in w.items), \
         f"{script.name}: main() is not run under experiments._common.bad_input_exits()"
+    imported = {alias.name for node in tree.body if isinstance(node, ast.ImportFrom)
+                and node.module == "experiments._common" for alias in node.names}
+    assert "bad_input_exits" in imported, f"{script.name}: bad_input_exits is not imported at module level"
 
 
 @pytest.mark.parametrize("argv, message", [
