@@ -15,8 +15,6 @@ from pathlib import Path
 
 import numpy as np
 
-from lgps_jax.data.errors import DataError
-
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_CORNELL = REPO.parent / "shared" / "data" / "cornell"
 
@@ -27,7 +25,11 @@ def bad_input_exits() -> Iterator[None]:
     ends the script with its message and exit status 1, as ``lgps`` commands do, not a traceback."""
     try:
         yield
-    except DataError as e:
+    except ValueError as e:  # DataError is one; imported only here, since lgps_jax.data imports jax
+        from lgps_jax.data.errors import DataError
+
+        if not isinstance(e, DataError):
+            raise
         print(f"{Path(sys.argv[0]).stem}: error: {e}", file=sys.stderr)
         raise SystemExit(1) from None
 
@@ -171,6 +173,8 @@ def read_prediction_rows(path: str | Path) -> list[dict]:
     Raises ``DataError`` (a ``ValueError``) naming the file, and the line of a row that is not JSON or
     lacks one of ``PREDICTION_FIELDS``; also for a file that is absent or cannot be read (a truncated gzip).
     """
+    from lgps_jax.data.errors import DataError
+
     path = Path(path)
     expected = f"the JSON lines with {', '.join(PREDICTION_FIELDS)} that experiments/cornell_sweep.py writes"
     if not path.is_file():

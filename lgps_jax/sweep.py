@@ -336,6 +336,11 @@ def _draw_rows(problem: SweepProblem) -> np.ndarray:
     return np.where(mask.any(-1), n - np.argmax(mask[:, ::-1], axis=-1), 0)
 
 
+def _padded_groups(rows: np.ndarray, n_groups: int) -> list[tuple[np.ndarray, int]]:
+    """:func:`group_by_size`'s groups of ``rows (F,)``, each with the rows it is padded to."""
+    return [(g, max(1, int(rows[g].max()))) for g in group_by_size(rows, n_groups)]
+
+
 @dataclasses.dataclass(frozen=True)
 class _Fits:
     """A problem's B x R fits, flat, in ``groups``: each group's label draws cut to its largest fit."""
@@ -351,13 +356,10 @@ class _Fits:
         rows = _draw_rows(problem)
         index, tests = problem.label_index.reshape(b * r, n), np.tile(problem.test_scenes, (b, 1))
         keys = _keys(problem, seed).reshape(b * r)
-        groups = group_by_size(rows, n_groups)
-        args = []
-        for g in groups:
-            width = max(1, int(rows[g].max()))
-            args.append((jnp.asarray(index[g, :width]), jnp.asarray(mask[g, :width]), jnp.asarray(tests[g]),
-                         keys[jnp.asarray(g)]))
-        return cls((b, r), groups, args)
+        groups = _padded_groups(rows, n_groups)
+        args = [(jnp.asarray(index[g, :width]), jnp.asarray(mask[g, :width]), jnp.asarray(tests[g]),
+                 keys[jnp.asarray(g)]) for g, width in groups]
+        return cls((b, r), [g for g, _ in groups], args)
 
     def unflatten(self, per_group) -> list[np.ndarray]:
         """Per group outputs (a tuple of arrays ``(F_g, ...)``) back to ``(B, R, ...)`` arrays."""
@@ -374,8 +376,7 @@ SIZE_GROUPS = 4
 
 def padded_rows(problem: SweepProblem, size_groups: int = SIZE_GROUPS) -> int:
     """How many label rows the fits of ``problem`` compute, padding included, in ``size_groups`` groups."""
-    rows = _draw_rows(problem)
-    return int(sum(len(g) * max(1, int(rows[g].max())) for g in group_by_size(rows, size_groups)))
+    return sum(len(g) * width for g, width in _padded_groups(_draw_rows(problem), size_groups))
 
 
 def add_size_groups_argument(parser: argparse.ArgumentParser) -> None:
@@ -463,7 +464,7 @@ def load_problem(path) -> SweepProblem:
     Raises :class:`DataError` naming the file when it is absent, not an ``.npz`` (or truncated), or
     lacks one of the problem's arrays.
     """
-    names = [field.name for field in dataclasses.fields(SweepProblem)]
+    names = {field.name for field in dataclasses.fields(SweepProblem)}
     expected = "expected a save_problem .npz"
     if not Path(path).is_file():
         raise DataError(f"sweep problem {path}: no such file; {expected}")
@@ -472,11 +473,9 @@ def load_problem(path) -> SweepProblem:
         if not isinstance(archive, np.lib.npyio.NpzFile):
             raise ValueError(f"holds one {type(archive).__name__}, not an archive of arrays")
         with archive:
-            missing = set(names) - set(archive.files)
-            if missing:
-                raise DataError(f"sweep problem {path} lacks arrays {sorted(missing)}; {expected}")
-            return SweepProblem(**{name: archive[name] for name in names})
-    except DataError:
-        raise
+            arrays = {name: archive[name] for name in names & set(archive.files)}
     except (OSError, ValueError, zipfile.BadZipFile, EOFError) as e:  # np.load's ways of refusing a file
         raise DataError(f"sweep problem {path} cannot be read ({e}); {expected}") from e
+    if missing := names - set(arrays):
+        raise DataError(f"sweep problem {path} lacks arrays {sorted(missing)}; {expected}")
+    return SweepProblem(**arrays)
