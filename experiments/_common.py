@@ -142,9 +142,12 @@ def scene_candidates(scenes, cache: str | Path | None = None, root: str | Path |
     from lgps_jax.candidates import CandidateConfig, NoObjectError, cornell_background_dir, generate
 
     if cache is not None and Path(cache).exists():
-        with np.load(cache) as f:
-            if all(s.scene_id in f for s in scenes):
-                return [f[s.scene_id] for s in scenes]
+        from lgps_jax.data.readers import read_npz
+
+        stored = read_npz(cache, "candidate cache", "expected an .npz of candidates per scene id; delete it to "
+                          "generate them again", names={s.scene_id for s in scenes}, optional=True)
+        if len(stored) == len(scenes):
+            return [stored[s.scene_id] for s in scenes]
     bg = cornell_background_dir(root or DEFAULT_CORNELL)
     config = CandidateConfig(background_dir=str(bg) if bg else None)
     # GrabCut draws from OpenCV's process-wide RNG: seed 0 is the state a fresh process starts in,

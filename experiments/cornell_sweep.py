@@ -47,7 +47,8 @@ from lgps_jax.logreg import LogRegConfig
 from lgps_jax.select import DEFAULT_VAE
 from lgps_jax.stall import restart_on_cpu_stall
 from lgps_jax.sweep import (ALL, add_size_groups_argument, lgps_method, load_problem, logreg_method, padded_rows,
-                            random_method, run_loop, run_sweep, save_problem, with_implicit_negatives)
+                            problem_scene_ids, random_method, run_loop, run_sweep, save_problem,
+                            with_implicit_negatives)
 
 PAPER = {"LGPS (paper, full Cornell)": [(16, 66.0), (68, 76.0), (80, 80.0), (344, 89.5)],
          "GR-ConvNet (paper)": [(68, 55.0)], "GG-CNN (paper)": [(68, 49.0)], "random (paper)": [(0, 29.0)]}
@@ -190,16 +191,11 @@ def main(argv=None, prog: str | None = None):
 
     info = {}
     if args.problem:
-        problem = load_problem(args.problem)
-        with np.load(args.problem) as f:
-            scene_ids = list(f["scene_ids"]) if "scene_ids" in f.files else None
+        problem, scene_ids = load_problem(args.problem), problem_scene_ids(args.problem)
     else:
         problem, scene_ids, info = build(args, budgets)
         if args.save_problem:
-            save_problem(problem, args.save_problem)
-            with np.load(args.save_problem) as f:
-                arrays = dict(f)
-            np.savez_compressed(args.save_problem, scene_ids=np.array(scene_ids), **arrays)
+            save_problem(problem, args.save_problem, scene_ids)
     if (implicit := implicit_negatives.from_arguments(args)) is not None:
         problem = with_implicit_negatives(problem, implicit)
     info["implicit_negatives"] = dataclasses.asdict(implicit) if implicit else None

@@ -30,6 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from experiments._common import DEFAULT_CORNELL, REPO, bad_input_exits, load_scenes, machine_info, scene_candidates
+from lgps_jax.data.readers import read_npz
 from lgps_jax.gp import mean_pair_distance
 from lgps_jax.select import DEFAULT_VAE, encode_scene_grasps, load_encoder
 
@@ -84,9 +85,10 @@ def main(argv=None) -> dict:
         "seconds": seconds,
     }
     if args.reference is not None:
-        with np.load(args.reference) as f:
-            reference = f["codes"]
-            result["reference"] = {"file": str(args.reference), "backend": str(f["backend"])}
+        stored = read_npz(args.reference, "reference codes", "expected an .npz written by --save-codes",
+                          names=("codes", "backend"))
+        reference = stored["codes"]
+        result["reference"] = {"file": str(args.reference), "backend": str(stored["backend"])}
         result.update({f"{p}_vs_reference": difference(codes[p], reference) for p in PRECISIONS})
     if args.save_codes is not None:
         np.savez_compressed(args.save_codes, codes=codes["default"], backend=jax.default_backend())

@@ -17,8 +17,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import zipfile
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from functools import partial
 from pathlib import Path
 
@@ -27,7 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from lgps_jax import gp
-from lgps_jax.data.errors import DataError
+from lgps_jax.data.readers import read_npz
 from lgps_jax.data.split import draw_label_sets, label_pool, object_split
 from lgps_jax.geometry import DEFAULT_HEIGHT
 from lgps_jax.implicit_negatives import ImplicitNegatives, matches_each, negatives
@@ -453,29 +452,26 @@ def run_loop(method: Method, problem: SweepProblem, seed: int = 0, size_groups: 
     return SweepResult(*fits.unflatten(per_group))
 
 
-def save_problem(problem: SweepProblem, path) -> None:
-    """Writes a problem's arrays to one ``.npz`` (to run the sweep on another machine)."""
-    np.savez_compressed(path, **dataclasses.asdict(problem))
+def save_problem(problem: SweepProblem, path, scene_ids: Sequence[str] | None = None) -> None:
+    """Writes a problem's arrays to one ``.npz`` (to run the sweep on another machine), with the ids
+    of its scenes when given (:func:`problem_scene_ids` reads them back)."""
+    extra = {} if scene_ids is None else {"scene_ids": np.asarray(scene_ids)}
+    np.savez_compressed(path, **dataclasses.asdict(problem), **extra)
+
+
+_PROBLEM_FILE = ("sweep problem", "expected a save_problem .npz")
 
 
 def load_problem(path) -> SweepProblem:
     """Reads a problem written by :func:`save_problem`.
 
-    Raises :class:`DataError` naming the file when it is absent, not an ``.npz`` (or truncated), or
-    lacks one of the problem's arrays.
+    Raises :class:`~lgps_jax.data.DataError` naming the file when it is absent, not an ``.npz`` (or
+    truncated), or lacks one of the problem's arrays.
     """
-    names = {field.name for field in dataclasses.fields(SweepProblem)}
-    expected = "expected a save_problem .npz"
-    if not Path(path).is_file():
-        raise DataError(f"sweep problem {path}: no such file; {expected}")
-    try:
-        archive = np.load(path)
-        if not isinstance(archive, np.lib.npyio.NpzFile):
-            raise ValueError(f"holds one {type(archive).__name__}, not an archive of arrays")
-        with archive:
-            arrays = {name: archive[name] for name in names & set(archive.files)}
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as e:  # np.load's ways of refusing a file
-        raise DataError(f"sweep problem {path} cannot be read ({e}); {expected}") from e
-    if missing := names - set(arrays):
-        raise DataError(f"sweep problem {path} lacks arrays {sorted(missing)}; {expected}")
-    return SweepProblem(**arrays)
+    return SweepProblem(**read_npz(path, *_PROBLEM_FILE, names=[f.name for f in dataclasses.fields(SweepProblem)]))
+
+
+def problem_scene_ids(path) -> list[str] | None:
+    """The scene ids a problem file was saved with, or ``None`` if it was saved without them."""
+    ids = read_npz(path, *_PROBLEM_FILE, names={"scene_ids"}, optional=True).get("scene_ids")
+    return None if ids is None else [str(i) for i in ids]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import re
 
 import cv2
 import numpy as np
@@ -293,3 +294,23 @@ def test_experiment_candidates_do_not_depend_on_earlier_grabcut_calls(cornell_ro
     monkeypatch.setattr(cv2, "setRNGSeed", lambda seed: None)
     other_grabcuts()
     assert not all(np.array_equal(a, b) for a, b in zip(first, scene_candidates(scenes, None, cornell_root)))
+
+
+def test_experiment_candidate_cache_is_read_back_and_a_broken_one_is_named(cornell_root, tmp_path, monkeypatch):
+    import lgps_jax.candidates
+    from experiments._common import scene_candidates
+    from lgps_jax.data import DataError, load_cornell_scene
+
+    scenes = [load_cornell_scene(cornell_root / "01" / "pcd0100r.png")]
+    cache = tmp_path / "cache" / "candidates.npz"
+    made = scene_candidates(scenes, cache, cornell_root)
+    assert cache.is_file() and len(made[0]) > 0
+
+    def no_generator(*args, **kwargs):
+        raise AssertionError("the cache holds every scene asked for, so nothing is generated")
+
+    monkeypatch.setattr(lgps_jax.candidates, "generate", no_generator)
+    np.testing.assert_array_equal(scene_candidates(scenes, cache, cornell_root)[0], made[0])
+    cache.write_bytes(cache.read_bytes()[:100])
+    with pytest.raises(DataError, match=rf"^candidate cache {re.escape(str(cache))} cannot be read .*delete it"):
+        scene_candidates(scenes, cache, cornell_root)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import cv2
@@ -58,11 +59,13 @@ def test_depth_beyond_16_bits_and_broken_files_are_named(tmp_path):
     with pytest.raises(DataError, match=r"pcd0000 depth spans .*7.*expected 0\.\.6\.5535"):
         pack_scenes([deep], tmp_path / "deep.npz")
     (tmp_path / "bad.npz").write_bytes(b"not a zip")
-    for call in (lambda: load_pack(tmp_path / "bad.npz"), lambda: merge_packs([tmp_path / "bad.npz"], tmp_path / "x.npz")):
-        with pytest.raises(DataError, match=r"bad\.npz is corrupt or not a scene pack"):
-            call()
-    with pytest.raises(DataError, match=r"missing\.npz does not exist"):
-        load_pack(tmp_path / "missing.npz")
+    np.save(tmp_path / "array.npy", np.zeros(3))
+    np.savez(tmp_path / "other.npz", x=np.zeros(3))
+    for name, reason in (("bad.npz", "cannot be read"), ("array.npy", "cannot be read .*holds one ndarray"),
+                         ("other.npz", "is corrupt or not a scene pack: 'meta"), ("missing.npz", "no such file")):
+        for call in (lambda: load_pack(tmp_path / name), lambda: merge_packs([tmp_path / name], tmp_path / "x.npz")):
+            with pytest.raises(DataError, match=rf"^scene pack .*{re.escape(name)}:? {reason}"):
+                call()
 
 
 def test_lossy_rgb_is_smaller_and_close(tmp_path):

@@ -15,6 +15,7 @@ import cv2
 import numpy as np
 
 from lgps_jax.data.errors import DataError
+from lgps_jax.data.readers import read_npz
 from lgps_jax.data.scene import Scene
 
 _MAX_DEPTH_CODE = np.iinfo(np.uint16).max
@@ -49,14 +50,12 @@ def _write(path: str | Path, depth_step: float, index: list[dict], arrays: dict[
 
 def _read(path: Path) -> tuple[float, list[dict], list[dict[str, np.ndarray]]]:
     """``(depth_step, index, stored)`` of a pack: per scene its encoded arrays ``{rgb, depth, pos, neg}``."""
+    arrays = read_npz(path, "scene pack", "expected a pack written by pack_scenes")
     try:
-        with np.load(path) as f:
-            meta = json.loads(f["meta"].tobytes().decode())
-            stored = [{key: f[f"{key}{i}"] for key in _KEYS} for i in range(len(meta["scenes"]))]
-            return meta["depth_step"], meta["scenes"], stored
-    except FileNotFoundError:
-        raise DataError(f"scene pack {path} does not exist") from None
-    except (KeyError, ValueError, OSError) as e:
+        meta = json.loads(arrays["meta"].tobytes().decode())
+        stored = [{key: arrays[f"{key}{i}"] for key in _KEYS} for i in range(len(meta["scenes"]))]
+        return meta["depth_step"], meta["scenes"], stored
+    except (KeyError, ValueError) as e:
         raise DataError(f"scene pack {path} is corrupt or not a scene pack: {e}") from e
 
 

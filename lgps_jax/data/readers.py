@@ -1,4 +1,4 @@
-"""File readers shared by the dataset loaders: RGB PNGs, float depth TIFFs and delimited label rows.
+"""File readers shared by the loaders: RGB PNGs, float depth TIFFs, delimited label rows and ``.npz`` archives.
 
 Each reader checks what it read and raises :class:`DataError` naming the file, the value and
 what was expected, so that a loader never hands a malformed array to the pipeline.
@@ -6,6 +6,8 @@ what was expected, so that a loader never hands a malformed array to the pipelin
 
 from __future__ import annotations
 
+import zipfile
+from collections.abc import Collection
 from pathlib import Path
 
 import cv2
@@ -121,3 +123,27 @@ def read_rows(path: Path, n_columns: int, sep: str | None = None) -> np.ndarray:
                 f"{'whitespace' if sep is None else repr(sep)}"
             ) from None
     return np.asarray(rows, dtype=np.float64).reshape(-1, n_columns)
+
+
+def read_npz(path: str | Path, what: str, expected: str, names: Collection[str] | None = None,
+             optional: bool = False) -> dict[str, np.ndarray]:
+    """The arrays of an ``.npz`` archive: all of them, or those in ``names`` (each one required
+    unless ``optional``, and then only those the archive holds).
+
+    ``what`` names the kind of file and ``expected`` what it should be, for the message of the
+    :class:`DataError` raised when the file is absent, not an archive (an ``.npy``, a truncated
+    zip), holds an array that cannot be read, or lacks a required one.
+    """
+    if not Path(path).is_file():
+        raise DataError(f"{what} {path}: no such file; {expected}")
+    try:
+        archive = np.load(path)
+        if not isinstance(archive, np.lib.npyio.NpzFile):
+            raise ValueError(f"holds one {type(archive).__name__}, not an archive of arrays")
+        with archive:
+            arrays = {name: archive[name] for name in archive.files if names is None or name in names}
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as e:  # np.load's ways of refusing a file
+        raise DataError(f"{what} {path} cannot be read ({e}); {expected}") from e
+    if not optional and names is not None and (missing := set(names) - set(arrays)):
+        raise DataError(f"{what} {path} lacks arrays {sorted(missing)}; {expected}")
+    return arrays
