@@ -7,6 +7,7 @@ import gzip
 import json
 import platform
 import sys
+import tempfile
 import time
 import warnings
 import zlib
@@ -19,16 +20,38 @@ REPO = Path(__file__).resolve().parents[1]
 DEFAULT_CORNELL = REPO.parent / "shared" / "data" / "cornell"
 
 
+class OutputError(OSError):
+    """An output folder that cannot be made or written to (a file in the way, no permission)."""
+
+
+def output_folder(path: str | Path) -> Path:
+    """Makes ``path`` a folder this process can write to, before a script's minutes of work go into it.
+
+    Raises :class:`OutputError` naming the folder when it cannot be made or written to.
+    """
+    path = Path(path)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=path):
+            pass
+    except OSError as e:
+        raise OutputError(f"output folder {path} cannot be written ({e.strerror or e}); "
+                          "expected a folder, or a path where one can be made") from None
+    return path
+
+
 @contextlib.contextmanager
 def bad_input_exits() -> Iterator[None]:
-    """For a script's entry point: bad input (a ``DataError``: an absent folder, a corrupt or wrong file)
-    ends the script with its message and exit status 1, as ``lgps`` commands do, not a traceback."""
+    """For a script's entry point: bad input (a ``DataError``: an absent folder, a corrupt or wrong file;
+    an :class:`OutputError`) ends the script with its message and exit status 1, as ``lgps`` commands
+    do, not a traceback."""
     try:
         yield
-    except ValueError as e:  # DataError is one; imported only here, since lgps_jax.data imports jax
+    # DataError is a ValueError, imported only here: lgps_jax.data imports jax.
+    except (ValueError, OutputError) as e:
         from lgps_jax.data.errors import DataError
 
-        if not isinstance(e, DataError):
+        if not isinstance(e, (DataError, OutputError)):
             raise
         print(f"{Path(sys.argv[0]).stem}: error: {e}", file=sys.stderr)
         raise SystemExit(1) from None

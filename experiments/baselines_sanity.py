@@ -43,7 +43,7 @@ from lgps_jax.data.pack import load_pack
 from lgps_jax.data.errors import DataWarning
 from lgps_jax.metrics import rectangle_match
 
-from experiments._common import bad_input_exits, machine_info
+from experiments._common import bad_input_exits, machine_info, output_folder
 
 PUBLISHED = {"grconvnet": 0.977, "ggcnn": 0.73}
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -245,6 +245,7 @@ def main(argv=None) -> None:
     parser.add_argument("--no-train", action="store_true", help="only --bench")
     parser.add_argument("--out", type=Path, default=RESULTS / "baselines_sanity.json")
     args = parser.parse_args(argv)
+    output_folder(args.out.parent)
     if args.pack is not None:
         scenes = load_pack(args.pack)
     else:
@@ -257,7 +258,6 @@ def main(argv=None) -> None:
         results["accuracy"] = accuracy(args, scenes)
     if args.bench:
         results["bench"] = bench(args, scenes)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(results, indent=1))
     plot(results, args.out.with_suffix(".png"))
     print(f"wrote {args.out} and {args.out.with_suffix('.png')}")

@@ -38,7 +38,8 @@ import lgps_jax  # noqa: F401  (XLA flags before jax)
 import jax
 import numpy as np
 
-from experiments._common import REPO, bad_input_exits, load_scenes, machine_info, parse_budgets, scene_candidates
+from experiments._common import (REPO, bad_input_exits, load_scenes, machine_info, output_folder, parse_budgets,
+                                 scene_candidates)
 from experiments.cornell_sweep import budget_key, plot, summarise
 from lgps_jax.baselines import BaselineConfig, Labels, fit_and_predict
 from lgps_jax.baselines.cnn_ablation import CNNConfig, fit_and_select
@@ -259,6 +260,7 @@ def main(argv=None):
     ap.add_argument("--merge", nargs="+", type=Path, default=None, metavar="FOLDER",
                     help="only merge the results of earlier calls written to these folders into --out")
     args = ap.parse_args(argv)
+    output_folder(args.out)
     if args.merge:
         return merge_folders(args.merge, Path(args.out))
 
@@ -307,7 +309,6 @@ def main(argv=None):
         print(f"  {name}: {seconds:.1f} s", flush=True)
 
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     meta = {"timings": timings, "load_seconds": load_seconds, "machine": machine_info(), "seed": args.seed,
             "replicates": replicates, "budgets": [budget_key(problem, b) for b in range(len(budgets))],
             "tiny": args.tiny, "draws_match_cornell_sweep": draws_match,

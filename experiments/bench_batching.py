@@ -36,7 +36,7 @@ import jax.scipy as jsp
 import matplotlib
 import numpy as np
 
-from experiments._common import bad_input_exits, first_and_median_seconds, machine_info
+from experiments._common import bad_input_exits, first_and_median_seconds, machine_info, output_folder
 from lgps_jax import gp
 from lgps_jax.choices import field_choices
 
@@ -129,6 +129,7 @@ def main(argv=None) -> dict:
                         default=gp.GPConfig.elbo_predictive, help="GPConfig.elbo_predictive of every fit")
     parser.add_argument("--out", default="experiments/results")
     args = parser.parse_args(argv)
+    output_folder(args.out)
     config = gp.GPConfig(elbo_predictive=args.elbo_predictive)
     results = {**bench(args.batch, args.codes, args.inner, args.repeats, config), "batch": args.batch,
                "codes": args.codes, "inner": args.inner, "repeats": args.repeats,
@@ -139,7 +140,6 @@ def main(argv=None) -> dict:
     stem = f"batching_{backend}" + ("" if config.elbo_predictive == gp.GPConfig.elbo_predictive
                                     else f"_{config.elbo_predictive}")
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     (out / f"{stem}.json").write_text(json.dumps(results, indent=2))
 
     names = list(results["pieces"]) + ["whole fit (100 steps)"]

@@ -24,7 +24,7 @@ import jax.numpy as jnp
 import matplotlib
 import numpy as np
 
-from experiments._common import bad_input_exits, first_and_median_seconds, machine_info
+from experiments._common import bad_input_exits, first_and_median_seconds, machine_info, output_folder
 from lgps_jax import gp
 
 matplotlib.use("Agg")
@@ -60,13 +60,13 @@ def main(argv=None) -> dict:
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--out", default="experiments/results")
     args = parser.parse_args(argv)
+    output_folder(args.out)
     config = gp.GPConfig()
     sizes = [int(s) for s in args.sizes.split(",")]
     results = {"sizes": {str(n): bench_size(n, config, args.repeats) for n in sizes},
                "gp_config": {"num_inducing": config.num_inducing, "steps": config.steps, "kernel": config.kernel},
                "repeats": args.repeats, "machine": machine_info()}
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     (out / "gp_engine.json").write_text(json.dumps(results, indent=2))
 
     fig, ax = plt.subplots(figsize=(6, 3.5))

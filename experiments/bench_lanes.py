@@ -25,7 +25,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from experiments._common import REPO, bad_input_exits, machine_info
+from experiments._common import REPO, bad_input_exits, machine_info, output_folder
 
 
 def worker(arch: str, steps: int, tiny: bool, barrier: Path, lanes: int) -> dict:
@@ -86,6 +86,7 @@ def main(argv=None):
     ap.add_argument("--worker", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--barrier", type=Path, default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    output_folder(Path(args.out).parent)
     if args.worker:
         print(json.dumps(worker(args.worker, args.steps, args.tiny, args.barrier, int(args.lanes))), flush=True)
         return None
@@ -107,7 +108,6 @@ def main(argv=None):
                   f"{rows[n]['gain']:.2f}x the {lanes[0]}-lane figure", flush=True)
         results[arch] = rows
     payload = {**results, "_meta": {"steps": args.steps, "tiny": args.tiny, "machine": machine_info()}}
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(payload, indent=1))
     return payload
 

@@ -38,7 +38,7 @@ import tifffile
 
 from lgps_jax.patches import PatchConfig, extract_patches, make_image7
 
-from experiments._common import bad_input_exits, machine_info
+from experiments._common import bad_input_exits, machine_info, output_folder
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -146,6 +146,7 @@ def main():
     parser.add_argument("--candidates", choices=("random", "generate"), default="random")
     parser.add_argument("--out", type=Path, default=REPO / "experiments" / "results")
     args = parser.parse_args()
+    output_folder(args.out)
 
     config = PatchConfig()
     rgb, depth = read_scene(args.root, args.scene)
@@ -213,7 +214,6 @@ def main():
         },
     }
 
-    args.out.mkdir(parents=True, exist_ok=True)
     stem = args.out / f"bench_patches_{'gpu' if jax.default_backend() == 'gpu' else 'cpu'}"
     stem.with_suffix(".json").write_text(json.dumps(result, indent=2))
 

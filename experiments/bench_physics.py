@@ -39,7 +39,7 @@ from lgps_jax.sim.rollout import make_rollout_mjx, rollout_c, rollout_mjx  # noq
 from lgps_jax.sim.rules import extent, part_grasps  # noqa: E402
 from lgps_jax.sim.scene import build_scene  # noqa: E402
 
-from experiments._common import bad_input_exits, machine_info  # noqa: E402
+from experiments._common import bad_input_exits, machine_info, output_folder  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results"
 
@@ -72,6 +72,7 @@ def main() -> None:
     parser.add_argument("--menagerie-root", type=Path, default=None)
     parser.add_argument("--out", type=Path, default=RESULTS, help="folder of bench_physics_<backend>.json and .png")
     args = parser.parse_args()
+    output_folder(args.out)
 
     category, variant = args.object.rsplit("_", 1)
     scene = build_scene(make_object(category, int(variant)), menagerie_root=args.menagerie_root)
@@ -127,7 +128,6 @@ def main() -> None:
             sb = evaluate(scene, data0.qpos, b, planner.lift_step).success
             result["outcome_agreement"] = float(np.mean(np.asarray(sa) == np.asarray(sb)))
     print(json.dumps(result, indent=1))
-    args.out.mkdir(parents=True, exist_ok=True)
     stem = args.out / f"bench_physics_{args.backend}"
     stem.with_suffix(".json").write_text(json.dumps(result, indent=1))
     names = [n for n in ("c", "mjx") if n in result]

@@ -40,7 +40,8 @@ import jax.numpy as jnp
 import matplotlib
 import numpy as np
 
-from experiments._common import REPO, bad_input_exits, load_scenes, machine_info, scene_candidates, scene_seed
+from experiments._common import (REPO, bad_input_exits, load_scenes, machine_info, output_folder, scene_candidates,
+                                 scene_seed)
 from experiments.bench_patches import cv2_loop_full
 from lgps_jax.candidates import CandidateConfig, cornell_background_dir, generate
 from lgps_jax.data import draw_labels, label_pool
@@ -156,6 +157,7 @@ def main(argv=None) -> dict:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, default=REPO / "experiments" / "results")
     args = ap.parse_args(argv)
+    output_folder(args.out)
 
     scenes = load_scenes(args.root, args.pack)
     candidates = scene_candidates(scenes, args.cache, args.root)
@@ -196,7 +198,6 @@ def main(argv=None) -> dict:
         "first_pass_s": first_pass_s,
         "machine": machine_info(),
     }
-    args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / f"bench_select_{'cpu' if backend == 'cpu' else 'gpu'}.json"
     path.write_text(json.dumps(result, indent=1))
     devices = ", ".join(result["machine"]["devices"])

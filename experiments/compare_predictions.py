@@ -22,7 +22,7 @@ from collections import defaultdict
 from pathlib import Path
 from typing import NamedTuple
 
-from experiments._common import bad_input_exits, read_prediction_rows, sign_test_p
+from experiments._common import bad_input_exits, output_folder, read_prediction_rows, sign_test_p
 
 
 class Choice(NamedTuple):
@@ -79,6 +79,8 @@ def main(argv=None) -> None:
     ap.add_argument("--b-methods", default=None, help="B's method for each of --methods (default: the same)")
     ap.add_argument("--out", type=Path, default=None, help="JSON of the counts")
     args = ap.parse_args(argv)
+    if args.out:
+        output_folder(args.out.parent)
     counts = paired_counts(read_predictions(args.a), read_predictions(args.b), args.methods.split(","),
                            args.b_methods.split(",") if args.b_methods else None)
     for method, c in counts.items():

@@ -39,7 +39,7 @@ import jax
 import numpy as np
 
 from experiments._common import (REPO, bad_input_exits, experiment_encoder, finish_percent_plot, load_scenes,
-                                 machine_info, parse_budgets, scene_candidates, smallest_pool)
+                                 machine_info, output_folder, parse_budgets, scene_candidates, smallest_pool)
 from lgps_jax import gp, implicit_negatives, label_jitter
 from lgps_jax.choices import field_choices
 from lgps_jax.encoding import encode_problem
@@ -178,6 +178,7 @@ def main(argv=None, prog: str | None = None):
     label_jitter.add_arguments(ap)
     implicit_negatives.add_arguments(ap)
     args = ap.parse_args(argv)
+    output_folder(args.out)
     gp_config = gp.GPConfig(steps=args.gp_steps, num_inducing=args.inducing, hyperparameters=args.hyperparameters,
                             kernel=args.kernel, lengthscale=args.lengthscale, selection=args.selection)
     known = {"LGPS": lgps_method(gp_config), "Ours-LR": logreg_method(LogRegConfig(), gp_config),
@@ -223,7 +224,6 @@ def main(argv=None, prog: str | None = None):
               f"(x{timings[name]['speedup']:.1f})" if "loop_seconds" in timings[name] else ""), flush=True)
 
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     payload = {**summary, "_meta": {"timings": timings, "machine": machine_info(), "gp_config": dataclasses.asdict(gp_config),
                                     "replicates": args.replicates, "seed": args.seed, **info,
                                     "test_scenes": problem.test_scenes.tolist()}}

@@ -29,7 +29,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from experiments._common import DEFAULT_CORNELL, REPO, bad_input_exits, load_scenes, machine_info, scene_candidates
+from experiments._common import (DEFAULT_CORNELL, REPO, bad_input_exits, load_scenes, machine_info, output_folder,
+                                 scene_candidates)
 from lgps_jax.data.readers import read_npz
 from lgps_jax.gp import mean_pair_distance
 from lgps_jax.select import DEFAULT_VAE, encode_scene_grasps, load_encoder
@@ -68,6 +69,7 @@ def main(argv=None) -> dict:
     ap.add_argument("--reference", type=Path, default=None, help="codes saved by another run's --save-codes")
     ap.add_argument("--out", type=Path, default=REPO / "experiments" / "results")
     args = ap.parse_args(argv)
+    output_folder(args.out)
 
     scenes = load_scenes(args.root, args.pack)
     candidates = scene_candidates(scenes, args.cache, args.root)
@@ -93,7 +95,6 @@ def main(argv=None) -> dict:
     if args.save_codes is not None:
         np.savez_compressed(args.save_codes, codes=codes["default"], backend=jax.default_backend())
     result["_meta"] = {"machine": machine_info(), "vae": str(args.vae)}
-    args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / f"encoder_precision_{'cpu' if jax.default_backend() == 'cpu' else 'gpu'}.json"
     path.write_text(json.dumps(result, indent=1))
     print(json.dumps({k: v for k, v in result.items() if k != "_meta"}))

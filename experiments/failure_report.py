@@ -27,7 +27,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from experiments._common import DEFAULT_CORNELL, REPO, bad_input_exits, load_scenes, read_prediction_rows
+from experiments._common import (DEFAULT_CORNELL, REPO, bad_input_exits, load_scenes, output_folder,
+                                 read_prediction_rows)
 from lgps_jax.data.cornell import objects_csv, read_object_names
 from lgps_jax.metrics import angle_difference, rectangle_match
 from lgps_jax.sweep import pad_rows
@@ -125,6 +126,7 @@ def main(argv=None) -> None:
                     help="wrong choices per test object over the budgets from this many labels on (and all)")
     ap.add_argument("--out", type=Path, default=REPO / "experiments" / "results" / "failure_report.json")
     args = ap.parse_args(argv)
+    output_folder(args.out.parent)
     methods = set(args.methods.split(","))
     every_row = read_prediction_rows(args.predictions)
     present = {r["method"] for r in every_row}

@@ -43,7 +43,7 @@ from lgps_jax.data import load_cornell
 from lgps_jax.geometry import DEFAULT_HEIGHT, grasp_to_rect, with_size
 from lgps_jax.metrics import rectangle_match
 
-from experiments._common import bad_input_exits, machine_info
+from experiments._common import bad_input_exits, machine_info, output_folder
 
 REPO = Path(__file__).resolve().parents[1]
 # Candidates are padded to a multiple of this and labels to MAX_LABELS, so the metric compiles once.
@@ -150,7 +150,7 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=REPO / "experiments" / "results")
     parser.add_argument("--limit", type=int, default=None, help="only the first LIMIT scenes (quick look)")
     args = parser.parse_args()
-    args.out.mkdir(parents=True, exist_ok=True)
+    output_folder(args.out)
 
     with warnings.catch_warnings():
         # The two known NaN rectangles of Cornell's 01 folder; the loader skips them.

@@ -33,7 +33,7 @@ import lgps_jax.sim  # noqa: F401  (MUJOCO_GL before mujoco)  # isort: skip
 import numpy as np
 import tqdm
 
-from experiments._common import REPO, bad_input_exits, experiment_encoder, machine_info
+from experiments._common import REPO, bad_input_exits, experiment_encoder, machine_info, output_folder
 from lgps_jax import gp, label_jitter
 from lgps_jax.demo import (METHODS, DemoConfig, auto_backend, contact_sheet, default_vae, run_trial, summary,
                            table)
@@ -86,6 +86,7 @@ def main(argv=None) -> dict:
     ap.add_argument("--tag", default="hammer")
     ap.add_argument("--menagerie-root", type=Path, default=None, help="else MENAGERIE_ROOT")
     args = ap.parse_args(argv)
+    output_folder(args.out)
     if args.trials < 1:
         raise SystemExit(f"--trials {args.trials}: expected >= 1")
 
@@ -119,7 +120,6 @@ def main(argv=None) -> dict:
                    "outcome": dataclasses.asdict(config.outcome)},
         "machine": machine_info(),
     }
-    args.out.mkdir(parents=True, exist_ok=True)
     (args.out / f"{args.tag}.json").write_text(json.dumps(payload, indent=1))
     # Contact sheets of the first trial.
     contact_sheet(trials[0], "LGPS", args.out / f"{args.tag}.png")

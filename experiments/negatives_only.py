@@ -32,7 +32,7 @@ from pathlib import Path
 import lgps_jax  # noqa: F401  (XLA flags before jax)
 import numpy as np
 
-from experiments._common import REPO, bad_input_exits, finish_percent_plot, machine_info
+from experiments._common import REPO, bad_input_exits, finish_percent_plot, machine_info, output_folder
 from experiments.selection_rules import gp_outputs_method
 from lgps_jax import gp
 from lgps_jax.stall import restart_on_cpu_stall
@@ -129,6 +129,7 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=0, help="seed of the draws and of the fits' keys")
     ap.add_argument("--out", default=str(REPO / "experiments" / "results" / "negatives_only.json"))
     args = ap.parse_args(argv)
+    output_folder(Path(args.out).parent)
 
     sizes = [int(s) for s in args.sizes.split(",")]
     problem = negative_draws(load_problem(args.problem), sizes, args.draws, args.seed)
@@ -137,7 +138,6 @@ def main(argv=None):
     for name, r in result.items():
         print(f"{name:12s} " + " ".join(f"{k}:{v['mean']:5.1f}+-{v['std']:4.1f}" for k, v in r.items()))
     out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
     meta = {"problem": str(args.problem), "sizes": sizes, "draws": args.draws, "seed": args.seed,
             "replicates": int(problem.test_scenes.shape[0]), "gp_config": dataclasses.asdict(gp.GPConfig()),
             "machine": machine_info()}

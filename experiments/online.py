@@ -36,7 +36,8 @@ import lgps_jax  # noqa: F401  (XLA flags before jax)
 import numpy as np
 
 from experiments._common import (DEFAULT_CORNELL, REPO, bad_input_exits, experiment_encoder, finish_percent_plot,
-                                 load_scenes, machine_info, scene_candidates, sim_camera, smallest_pool)
+                                 load_scenes, machine_info, output_folder, scene_candidates, sim_camera,
+                                 smallest_pool)
 from lgps_jax import gp, online
 from lgps_jax.choices import field_choices
 from lgps_jax.encoding import encode_problem
@@ -131,6 +132,7 @@ def main(argv=None) -> dict:
     ap.add_argument("--replot", default=None, metavar="JSON",
                     help="only redraw the PNG beside a saved run's JSON (nothing is computed)")
     args = ap.parse_args(argv)
+    output_folder(args.out)
     if args.replot is not None:
         saved = Path(args.replot)
         try:
@@ -215,7 +217,6 @@ def main(argv=None) -> dict:
             "seed": args.seed,
             "stream_length": length, "target_80": target}
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     payload = {**results, "_meta": meta}
     (out / f"{tag}.json").write_text(json.dumps(payload, indent=1))
     plot(payload, out / f"{tag}.png")

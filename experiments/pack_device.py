@@ -38,7 +38,8 @@ import sys
 import tarfile
 from pathlib import Path
 
-from experiments._common import DEFAULT_CORNELL, REPO, bad_input_exits, load_scenes, scene_candidates, sim_camera
+from experiments._common import (DEFAULT_CORNELL, REPO, bad_input_exits, load_scenes, output_folder,
+                                 scene_candidates, sim_camera)
 from lgps_jax.candidates import cornell_background_dir
 
 # gpjax 1.0.0 declares jax<0.11 while the device has jax 0.11.2, hence wheels installed --no-deps.
@@ -81,8 +82,8 @@ def main(argv=None) -> None:
     ap.add_argument("--cornell-only", action="store_true",
                     help="leave the simulated dataset out (JOB=bench-select and the Cornell jobs need only Cornell)")
     args = ap.parse_args(argv)
+    output_folder(args.out)
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     if args.physics:
         pack_physics(out, args.python_version)
         _download(DEVICE_WHEELS, out / "wheels", args.python_version)  # gpjax: lgps_jax imports it

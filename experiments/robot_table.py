@@ -28,7 +28,7 @@ import lgps_jax.sim  # noqa: F401  (MUJOCO_GL before mujoco)  # isort: skip
 import jax
 import numpy as np
 
-from experiments._common import REPO, bad_input_exits, load_scenes, machine_info
+from experiments._common import REPO, bad_input_exits, load_scenes, machine_info, output_folder
 from experiments.sim_sweep import on_rule, scene_parts
 from lgps_jax.demo import DemoConfig, make_executor
 from lgps_jax.sim.camera import Camera
@@ -52,6 +52,7 @@ def main(argv=None) -> dict:
     ap.add_argument("--tag", default="robot_table")
     ap.add_argument("--menagerie-root", type=Path, default=None)
     args = ap.parse_args(argv)
+    output_folder(args.out)
 
     rows = [json.loads(line) for line in args.predictions.read_text().splitlines()]
     rows = [r for r in rows if r["method"] == args.method and r["budget"] == args.budget]
@@ -104,7 +105,6 @@ def main(argv=None) -> dict:
                "paper_real_robot": {"no_match_pct": 17.0, "failed_pct": 20.0},
                "per_grasp": details, "physics": "C MuJoCo (mujoco.rollout)", "seconds": seconds,
                "predictions": str(args.predictions), "machine": machine_info()}
-    args.out.mkdir(parents=True, exist_ok=True)
     (args.out / f"{args.tag}.json").write_text(json.dumps(payload, indent=1))
     plot(payload, args.out / f"{args.tag}.png")
     print(f"{'':12s} {'grasps':>6} {'match %':>8} {'lifted %':>8} {'both %':>7} {'rect %':>7}")

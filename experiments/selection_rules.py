@@ -37,7 +37,7 @@ import lgps_jax  # noqa: F401  (XLA flags before jax)
 import jax.numpy as jnp
 import numpy as np
 
-from experiments._common import REPO, bad_input_exits, finish_percent_plot, machine_info, sign_test_p
+from experiments._common import REPO, bad_input_exits, finish_percent_plot, machine_info, output_folder, sign_test_p
 from lgps_jax import gp
 from lgps_jax.metrics import angle_difference
 from lgps_jax.stall import restart_on_cpu_stall
@@ -170,6 +170,7 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=0, help="the sweep's seed (its fit keys)")
     ap.add_argument("--out", default=str(REPO / "experiments" / "results" / "selection_rules.json"))
     args = ap.parse_args(argv)
+    output_folder(Path(args.out).parent)
 
     if args.pool:
         runs = [json.loads(Path(f).read_text()) for f in args.pool]
@@ -184,7 +185,6 @@ def main(argv=None):
         row = " ".join(f"{k}:{v['mean']:5.1f}" for k, v in r["budgets"].items())
         print(f"{name:22s} {row} | mean {r['mean_over_budgets']:5.1f}  +{r['gained']} -{r['lost']} (p {r['p']:.2g})")
     out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"rules": result, "_meta": {**meta, "machine": machine_info()}}, indent=1))
     plot(result, out.with_suffix(".png"))
 

@@ -39,7 +39,8 @@ import lgps_jax.sim  # noqa: F401  (MUJOCO_GL before mujoco)  # isort: skip
 import numpy as np
 
 from experiments._common import (REPO, bad_input_exits, experiment_encoder, finish_percent_plot, load_scenes,
-                                 machine_info, parse_budgets, scene_candidates, scene_parts, sim_camera, smallest_pool)
+                                 machine_info, output_folder, parse_budgets, scene_candidates, scene_parts,
+                                 sim_camera, smallest_pool)
 from experiments.cornell_sweep import summarise, timed, write_predictions
 from lgps_jax import gp, implicit_negatives, label_jitter
 from lgps_jax.candidates import CandidateConfig, segment
@@ -169,6 +170,7 @@ def main(argv=None):
     label_jitter.add_arguments(ap)
     implicit_negatives.add_arguments(ap)
     args = ap.parse_args(argv)
+    output_folder(args.out)
     explicit = parse_budgets(args.budgets) if args.budgets else None
 
     scenes = load_scenes(args.root)
@@ -214,7 +216,6 @@ def main(argv=None):
         print(f"{name:8s} (rectangle %, part rule %) {row}  sweep {steady:.2f}s", flush=True)
 
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     payload = {**summary, "_meta": {"timings": timings, "machine": machine_info(), "vae": vae,
                                     "gp_config": dataclasses.asdict(gp_config), "replicates": args.replicates,
                                     "seed": args.seed, "encode_seconds": t_encode, "generator_mask_iou": float(np.mean(iou)),

@@ -21,7 +21,8 @@ import lgps_jax  # noqa: F401  (XLA flags before jax)
 import jax.numpy as jnp
 import numpy as np
 
-from experiments._common import REPO, bad_input_exits, load_scenes, machine_info, scene_candidates, sim_camera
+from experiments._common import (REPO, bad_input_exits, load_scenes, machine_info, output_folder, scene_candidates,
+                                 sim_camera)
 from lgps_jax.patches import PatchConfig, extract_patches, make_image7
 from lgps_jax.vae import VAEConfig, reconstruct
 from lgps_jax.vae_training import TrainConfig, train_vae, save_model
@@ -81,6 +82,8 @@ def main(argv=None):
     ap.add_argument("--cpu-size", action="store_true",
                     help="a VAE sized for CPU training: 64x64 patches sampled at scale 2 (the same 128 px window)")
     args = ap.parse_args(argv)
+    output_folder(args.results)
+    output_folder(Path(args.model).parent)
 
     scenes = load_scenes(args.root, args.pack)
     vae_config = VAEConfig(beta=args.beta)
@@ -129,7 +132,6 @@ def main(argv=None):
         "machine": machine_info(),
     }
     results = Path(args.results)
-    results.mkdir(parents=True, exist_ok=True)
     name = f"{args.tag}_training_tiny" if args.tiny else f"{args.tag}_training"
     if not args.tiny:
         save_model(args.model, params, vae_config, patch_config, {"training": {k: run[k] for k in (

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from experiments._common import REPO, bad_input_exits
+from experiments._common import REPO, OutputError, bad_input_exits, output_folder
 from lgps_jax.data.errors import DataError
 
 SCRIPTS = sorted(p for p in (REPO / "experiments").glob("*.py") if not p.name.startswith("_"))
@@ -26,6 +26,18 @@ def test_bad_input_exits_with_the_message_and_status_1(capsys, monkeypatch):
         raise KeyError("not bad input")
 
 
+def test_an_output_folder_is_made_up_front_and_one_that_cannot_be_is_named(tmp_path, capsys, monkeypatch):
+    assert output_folder(tmp_path / "a" / "b") == tmp_path / "a" / "b" and (tmp_path / "a" / "b").is_dir()
+    (tmp_path / "file").write_text("in the way")
+    for blocked in (tmp_path / "file", tmp_path / "file" / "below"):
+        with pytest.raises(OutputError, match=rf"^output folder {blocked} cannot be written \(.+\); expected a folder"):
+            output_folder(blocked)
+    monkeypatch.setattr(sys, "argv", ["experiments/some_script.py"])
+    with pytest.raises(SystemExit) as stop, bad_input_exits():
+        output_folder(tmp_path / "file")
+    assert stop.value.code == 1 and capsys.readouterr().err.startswith("some_script: error: output folder ")
+
+
 @pytest.mark.parametrize("script", SCRIPTS, ids=lambda p: p.stem)
 def test_every_script_runs_its_main_under_bad_input_exits(script: Path):
     tree = ast.parse(script.read_text())
@@ -37,13 +49,19 @@ def test_every_script_runs_its_main_under_bad_input_exits(script: Path):
     imported = {alias.name for node in tree.body if isinstance(node, ast.ImportFrom)
                 and node.module == "experiments._common" for alias in node.names}
     assert "bad_input_exits" in imported, f"{script.name}: bad_input_exits is not imported at module level"
+    # Results go to a folder checked before the work, so a bad --out does not lose a long run.
+    if '"--out"' in script.read_text():
+        assert "output_folder" in imported and "output_folder(" in script.read_text(), \
+            f"{script.name}: --out is not checked with experiments._common.output_folder"
 
 
 @pytest.mark.parametrize("argv, message", [
     (["experiments.compare_predictions", "absent_a.jsonl", "absent_b.jsonl"], "absent_a.jsonl: no such file"),
     (["experiments.cornell_sweep", "--problem", "absent.npz"], "sweep problem absent.npz: no such file"),
+    (["experiments.online", "--out", "in_the_way/results"], "output folder in_the_way/results cannot be written"),
 ])
-def test_a_script_run_on_a_missing_file_says_so(argv, message, tmp_path):
+def test_a_script_run_on_bad_input_says_so(argv, message, tmp_path):
+    (tmp_path / "in_the_way").write_text("a file where a folder should go")
     done = subprocess.run([sys.executable, "-m", *argv], capture_output=True, text=True, timeout=300, cwd=tmp_path,
                           env={**os.environ, "PYTHONPATH": str(REPO)})
     assert done.returncode == 1, done.stderr
