@@ -12,6 +12,7 @@ _FLAG_NAME = "xla_cpu_enable_concurrency_optimized_scheduler"
 
 
 def ensure_safe_cpu_scheduler() -> None:
+    """Adds the flag, off, to ``XLA_FLAGS`` unless that already sets it either way."""
     flags = os.environ.get("XLA_FLAGS", "")
     if _FLAG_NAME not in flags:
         os.environ["XLA_FLAGS"] = f"{flags} --{_FLAG_NAME}=false".strip()

@@ -249,6 +249,7 @@ def make_executor(scene: SimScene, batch: int, plan_config: PlanConfig, outcome_
 
 
 def auto_backend() -> str:
+    """``"mjx"`` on a GPU, where MJX's batched steps pay, else ``"c"`` (C MuJoCo)."""
     return "mjx" if jax.default_backend() == "gpu" else "c"
 
 
@@ -334,6 +335,7 @@ def summary(trial: Trial, methods) -> dict:
 
 
 def table(trial: Trial, methods) -> str:
+    """The trial as a text table: one row per view, per method the part chosen, preferred, lifted, tilt."""
     names = trial.scene.obj.part_names
     head = f"{'view':>4} {'seed':>10} {'cands':>5} | " + " | ".join(f"{m + ' part':>18} {'pref':>4} {'lift':>4} {'tilt':>5}"
                                                                    for m in methods)
@@ -435,6 +437,7 @@ def write_video(scene: SimScene, data0: mujoco.MjData, controls: np.ndarray, pat
 
 
 def parse_args(argv=None):
+    """The options of ``lgps demo``."""
     ap = argparse.ArgumentParser(prog="lgps demo", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--views", type=int, default=DemoConfig.views, help="new views of the hammer to select on")

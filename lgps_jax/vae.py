@@ -104,6 +104,8 @@ class Decoder(nnx.Module):
 
 
 class VAE(nnx.Module):
+    """The beta-VAE: an :class:`Encoder` and a :class:`Decoder` of one configuration."""
+
     def __init__(self, config: VAEConfig, *, rngs: nnx.Rngs):
         self.encoder = Encoder(config, rngs=rngs)
         self.decoder = Decoder(config, rngs=rngs)

@@ -93,6 +93,7 @@ class Planner:
 
 
 def make_planner(scene: SimScene, config: PlanConfig = PlanConfig()) -> Planner:
+    """The planner of ``scene``'s arm: its kinematic chain, the home pose and the model's timestep."""
     return Planner(arm_chain(scene), np.asarray(HOME_ARM), float(scene.model.opt.timestep), config)
 
 
