@@ -151,9 +151,9 @@ def cmd_label(args) -> int:
     grasp = list(args.grasp) + ([args.height] if len(args.grasp) == 4 else [])
     if len(grasp) != 5:
         raise CommandError(f"--grasp {args.grasp}: expected 4 or 5 numbers X Y THETA OPENING [HEIGHT]")
+    label = make_label(scene.resolve(), grasp, args.positive, who=args.who)  # finite, opening and height > 0
     if not (0 <= grasp[0] < width and 0 <= grasp[1] < height):
         raise CommandError(f"--grasp centre ({grasp[0]}, {grasp[1]}) lies outside the {width}x{height} image {scene}")
-    label = make_label(scene.resolve(), grasp, args.positive, who=args.who)
     append_label(args.store, label)
     print(f"{args.store}: {'positive' if label.positive else 'negative'} label for {label.scene} at "
           f"x={label.grasp[0]:.1f} y={label.grasp[1]:.1f} theta={label.grasp[2]:.3f} opening={label.grasp[3]:.1f}")

@@ -157,6 +157,8 @@ def append_label(path: str | os.PathLike, label: Label) -> None:
     if it already holds a label of the same scene and grasp.
     """
     path = Path(path)
+    if path.is_dir():
+        raise LabelStoreError(f"label store {path} is a folder; expected a JSON-lines file (created if absent)")
     path.parent.mkdir(parents=True, exist_ok=True)
     data = (label.to_json() + "\n").encode("utf-8")
     fd = os.open(path, os.O_RDWR | os.O_APPEND | os.O_CREAT, 0o644)

@@ -229,6 +229,7 @@ def test_a_speck_is_no_object():
         (np.zeros((H, W, 3), np.uint8), np.ones((H, W + 1), np.float32), r"depth must have shape \(240, 320\)"),
         (np.zeros((H, W, 3), np.uint8), np.ones((H, W), np.int32), "depth must be a float"),
         (np.zeros((H, W, 3), np.uint8), np.full((H, W), np.nan, np.float32), "non-finite"),
+        (np.zeros((H, W, 3), np.uint8), np.zeros((H, W), np.float32), f"and {H * W} at or below 0"),
     ],
 )
 def test_bad_input_raises_value_error(rgb, depth, message):

@@ -95,6 +95,8 @@ def test_label_appends_and_reports_bad_input(fitted, scene_files, tmp_path, caps
     assert code == 1 and "outside the 640x480 image" in err
     code, _, err = run(["label", store, "--scene", rgb, "--grasp", 1, 2, 0, "--positive"], capsys)
     assert code == 1 and "expected 4 or 5 numbers" in err
+    code, _, err = run(["label", store, "--scene", rgb, "--grasp", "nan", 2, 0, 35, "--positive"], capsys)
+    assert code == 1 and "expected 5 finite numbers" in err
     bad = tmp_path / "bad.jsonl"
     bad.write_text("{oops\n")
     code, _, err = run(["label", bad, "--scene", rgb, "--grasp", 1, 2, 0, 35, "--positive"], capsys)
@@ -245,7 +247,10 @@ def test_select_errors(fitted, scene_files, tmp_path, capsys):
     tifffile.imwrite(nan, d_nan)
     small = tmp_path / "small.tiff"
     tifffile.imwrite(small, d[:240, :320])
-    cases = [([rgb, nan], "non-finite values"), ([rgb, small], "expected the same size"),
+    zeros = tmp_path / "zeros.tiff"
+    tifffile.imwrite(zeros, np.zeros_like(d))
+    cases = [([rgb, nan], "non-finite values"), ([rgb, zeros], f"and {d.size} at or below 0"),
+             ([rgb, small], "expected the same size"),
              ([tmp_path / "none.png", depth], "file not found"), ([depth, depth], "expected uint8 of shape (H, W, 3)")]
     for files, message in cases:
         code, _, err = run(["select", *files, "--model", model, "--out", tmp_path / "x.png"], capsys)

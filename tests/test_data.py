@@ -200,8 +200,14 @@ def test_cornell_nan_depth(cornell_copy):
     depth = tifffile.imread(path)
     depth[10, 20] = np.nan
     tifffile.imwrite(path, depth)
-    expected = r"pcd0100d\.tiff: depth has 1 non-finite values \(first nan at row 10, column 20\)"
+    expected = r"pcd0100d\.tiff: depth has 1 non-finite values and 0 at or below 0 \(first nan at row 10, column 20\)"
     with pytest.raises(DataError, match=expected):
+        load_cornell(cornell_copy.parent)
+    depth[10, 20] = 1.0
+    depth[30:32, 40] = 0.0  # a sensor's other code for no depth
+    tifffile.imwrite(path, depth)
+    expected = r"pcd0100d\.tiff: depth has 0 non-finite values and 2 at or below 0 \(first 0\.0 at row 30, column 40\)"
+    with pytest.raises(DataError, match=expected + ".*--fill-depth-holes"):
         load_cornell(cornell_copy.parent)
 
 
@@ -227,7 +233,8 @@ def test_fill_depth_holes_inpaints_a_sensor_s_holes_and_keeps_the_rest(cornell_c
     np.testing.assert_array_equal(fill_depth_holes(holey), filled)
     np.testing.assert_array_equal(fill_depth_holes(depth), depth)  # nothing to fill
 
-    with pytest.raises(DataError, match=r"pcd0100d\.tiff: depth has \d+ non-finite values.*fill_holes=True"):
+    refused = r"pcd0100d\.tiff: depth has \d+ non-finite values and \d+ at or below 0.*fill_holes=True"
+    with pytest.raises(DataError, match=refused):
         read_depth(path)  # the strict default still refuses holes
     with pytest.raises(DataError, match=r"cam\.tiff: every one of the 12 depth values is a hole"):
         fill_depth_holes(np.zeros((3, 4), np.float32), source="cam.tiff")

@@ -73,6 +73,8 @@ def test_malformed_lines_are_reported_with_their_number(tmp_path, line, message)
 def test_missing_and_non_utf8_store(tmp_path):
     with pytest.raises(LabelStoreError, match="does not exist"):
         read_labels(tmp_path / "none.jsonl")
+    with pytest.raises(LabelStoreError, match=r"label store .* is a folder; expected a JSON-lines file"):
+        append_label(tmp_path, make_label("s.png", [1, 2, 0, 30, 38], True))
     bad = tmp_path / "bad.jsonl"
     bad.write_bytes(b"\xff\xfe\n")
     with pytest.raises(LabelStoreError, match="not UTF-8"):

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from lgps_jax.data.readers import depth_holes
+
 
 def check_rgbd(rgb: np.ndarray, depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Validates an RGB-D pair; returns them as ``(H, W, 3)`` uint8 and ``(H, W)`` float32.
@@ -22,10 +24,7 @@ def check_rgbd(rgb: np.ndarray, depth: np.ndarray) -> tuple[np.ndarray, np.ndarr
         raise ValueError(f"depth must be a float array, got dtype {depth.dtype}")
     if min(rgb.shape[:2]) < 16:
         raise ValueError(f"image too small for candidate generation: {rgb.shape[:2]}, expected >= 16x16")
-    n_bad = int(np.count_nonzero(~np.isfinite(depth)))
-    if n_bad:
-        raise ValueError(
-            f"depth has {n_bad} non-finite (NaN/inf) pixels; expected an inpainted depth image"
-        )
+    if message := depth_holes(depth):
+        raise ValueError(f"{message}: an inpainted depth image (lgps_jax.data.readers.fill_depth_holes)")
     # OpenCV wants C-contiguous buffers; a channel-flipped view (bgr[..., ::-1]) is not one.
     return np.ascontiguousarray(rgb), depth.astype(np.float32, copy=False)

@@ -43,11 +43,11 @@ def read_rgb(path: Path, shape: tuple[int, int] | None = None) -> np.ndarray:
 
 
 def read_depth(path: Path, shape: tuple[int, int] | None = None, fill_holes: bool = False) -> np.ndarray:
-    """Reads a single-channel depth TIFF as ``(H, W)`` float32 with every value finite.
+    """Reads a single-channel depth TIFF as ``(H, W)`` float32 with every value finite and positive.
 
-    ``shape`` = expected ``(H, W)``, or ``None`` to accept any size. A non-finite value is an error,
-    unless ``fill_holes``: then the sensor's holes (non-finite values and zeros or below) are
-    inpainted from the depth around them (:func:`fill_depth_holes`).
+    ``shape`` = expected ``(H, W)``, or ``None`` to accept any size. A sensor's hole (a non-finite
+    value, or zero or below: a depth is a distance in front of the camera) is an error, unless
+    ``fill_holes``: then the holes are inpainted from the depth around them (:func:`fill_depth_holes`).
     """
     try:
         depth = tifffile.imread(require_file(path))
@@ -64,15 +64,21 @@ def read_depth(path: Path, shape: tuple[int, int] | None = None, fill_holes: boo
     depth = depth.astype(np.float32, copy=False)
     if fill_holes:
         return fill_depth_holes(depth, source=path)
-    bad = ~np.isfinite(depth)
-    if bad.any():
-        y, x = np.argwhere(bad)[0]
-        raise DataError(
-            f"{path}: depth has {int(bad.sum())} non-finite values (first {depth[y, x]} at row {y}, "
-            f"column {x}); expected finite depth everywhere (inpaint the holes first, e.g. "
-            "read_depth(..., fill_holes=True) or the command line's --fill-depth-holes)"
-        )
+    if message := depth_holes(depth):
+        raise DataError(f"{path}: {message} (inpaint the holes first, e.g. read_depth(..., fill_holes=True) "
+                        "or the command line's --fill-depth-holes)")
     return depth
+
+
+def depth_holes(depth: np.ndarray) -> str | None:
+    """What is wrong with a depth image ``(H, W)``'s values, or ``None`` when all are finite and > 0."""
+    finite = np.isfinite(depth)
+    bad = ~finite | (np.where(finite, depth, 1) <= 0)
+    if not bad.any():
+        return None
+    y, x = np.argwhere(bad)[0]
+    return (f"depth has {int((~finite).sum())} non-finite values and {int((bad & finite).sum())} at or below 0 "
+            f"(first {depth[y, x]} at row {y}, column {x}); expected finite, positive depth everywhere")
 
 
 def fill_depth_holes(depth: np.ndarray, source: str | Path = "depth") -> np.ndarray:
