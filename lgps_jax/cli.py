@@ -220,7 +220,10 @@ def cmd_select(args) -> int:
     scene = _read_scene(args.image, args.depth, args.fill_depth_holes)
     model, meta = load_model(args.model, args.vae)
     generator = _candidate_config(args.backgrounds, scene.path)
-    sel = select(scene, model, generator, seed=args.seed)
+    try:
+        sel = select(scene, model, generator, seed=args.seed)
+    except NoObjectError as e:
+        raise CommandError(f"{scene.path}: {e}") from None
     x, y, theta, width, height = (float(v) for v in sel.grasp)
     chosen_by = gp.chosen_by(model.classifier, model.gp_config)
     result = {"image": str(args.image), "x": x, "y": y, "theta": theta, "opening": width, "height": height,
@@ -266,7 +269,10 @@ def cmd_candidates(args) -> int:
         scene = _read_scene(args.rgb, args.depth, args.fill_depth_holes)
     else:
         scene = _cornell_scene(args.root, args.scene)
-    candidates = generate(scene.rgb, scene.depth, _candidate_config(args.backgrounds, scene.path), seed=args.seed)
+    try:
+        candidates = generate(scene.rgb, scene.depth, _candidate_config(args.backgrounds, scene.path), seed=args.seed)
+    except NoObjectError as e:
+        raise CommandError(f"{scene.path}: {e}") from None
     config = PatchConfig(size=args.patch_size, scale=args.scale)
     pick = np.linspace(0, len(candidates) - 1, min(args.patches, len(candidates))).round().astype(int)
     patches = np.asarray(extract_patches(make_image7(scene.rgb, scene.depth, config), candidates[pick], config))

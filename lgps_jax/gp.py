@@ -134,8 +134,9 @@ class GPConfig:
         # Checked here, not where they are used: there most are compared with one value, so an
         # unknown one would silently act as another (a misspelt "fixed" would learn the kernel).
         check_choices(self)
-        if self.num_inducing < 1:
-            raise ValueError(f"GPConfig.num_inducing: got {self.num_inducing}; expected >= 1")
+        for name in ("num_inducing", "steps"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"GPConfig.{name}: got {getattr(self, name)}; expected >= 1")
 
 
 class PreferenceGP(eqx.Module):

@@ -11,6 +11,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 import tifffile
@@ -249,8 +250,11 @@ def test_select_errors(fitted, scene_files, tmp_path, capsys):
     tifffile.imwrite(small, d[:240, :320])
     zeros = tmp_path / "zeros.tiff"
     tifffile.imwrite(zeros, np.zeros_like(d))
+    blank, flat = tmp_path / "blank.png", tmp_path / "flat.tiff"  # an empty grey table: nothing to grasp
+    cv2.imwrite(str(blank), np.full((*d.shape, 3), 128, np.uint8))
+    tifffile.imwrite(flat, np.ones_like(d))
     cases = [([rgb, nan], "non-finite values"), ([rgb, zeros], f"and {d.size} at or below 0"),
-             ([rgb, small], "expected the same size"),
+             ([rgb, small], "expected the same size"), ([blank, flat], f"{blank}: no object found"),
              ([tmp_path / "none.png", depth], "file not found"), ([depth, depth], "expected uint8 of shape (H, W, 3)")]
     for files, message in cases:
         code, _, err = run(["select", *files, "--model", model, "--out", tmp_path / "x.png"], capsys)
@@ -306,6 +310,11 @@ def test_candidates_draws_the_generator_output(cornell_root, tmp_path, capsys):
     assert code == 1 and "--rgb and --depth go together" in err
     code, _, err = run(["candidates", "--root", tmp_path / "nowhere"], capsys)
     assert code == 1 and "folder not found" in err
+    blank, flat = tmp_path / "blank.png", tmp_path / "flat.tiff"  # an empty grey table: nothing to grasp
+    cv2.imwrite(str(blank), np.full((480, 640, 3), 128, np.uint8))
+    tifffile.imwrite(flat, np.ones((480, 640), np.float32))
+    code, _, err = run(["candidates", "--rgb", blank, "--depth", flat, "--out", png], capsys)
+    assert code == 1 and f"{blank}: no object found" in err and "Traceback" not in err
 
 
 def _tiny_problem_file(path):

@@ -211,8 +211,8 @@ def test_selection_scores_follow_the_configured_rule():
 
 @pytest.mark.parametrize("field, value", [("selection", "ucb"), ("kernel", "rbf52"), ("hyperparameters", "fix"),
                                           ("kernel_engine", "dense"), ("elbo_predictive", "solve"),
-                                          ("num_inducing", 0)])
-def test_config_rejects_unknown_choices_and_no_inducing_points(field, value):
+                                          ("num_inducing", 0), ("steps", 0)])
+def test_config_rejects_unknown_choices_no_inducing_points_and_no_steps(field, value):
     with pytest.raises(ValueError, match=rf"GPConfig.{field}: got {value!r}; expected "):
         dataclasses.replace(CONFIG, **{field: value})
 
