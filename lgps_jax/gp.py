@@ -288,6 +288,9 @@ def fit(codes, labels, labels_mask, key, config: GPConfig = GPConfig()) -> Prefe
     codes = jnp.asarray(codes, jnp.float32)
     labels = jnp.asarray(labels, jnp.float32)
     labels_mask = jnp.asarray(labels_mask, bool)
+    if codes.ndim != 2 or labels.shape != codes.shape[:1] or labels_mask.shape != codes.shape[:1]:
+        raise ValueError(f"gp.fit: codes {codes.shape}, labels {labels.shape}, labels_mask {labels_mask.shape}; "
+                         "expected (N, D), (N,), (N,)")
     q0, _ = _initial_family(codes, labels_mask, key, config)
     params, static = eqx.partition(q0, eqx.is_inexact_array)
     optimizer = optax.adam(config.learning_rate)

@@ -217,6 +217,13 @@ def test_config_rejects_unknown_choices_no_inducing_points_and_no_steps(field, v
         dataclasses.replace(CONFIG, **{field: value})
 
 
+def test_fit_names_inconsistent_shapes():
+    x = jnp.zeros((10, 4))
+    for labels, mask in ((jnp.ones(5), jnp.ones(10, bool)), (jnp.ones(10), jnp.ones((10, 1), bool))):
+        with pytest.raises(ValueError, match=r"gp.fit: codes \(10, 4\), labels .*; expected \(N, D\), \(N,\), \(N,\)"):
+            gp.fit(x, labels, mask, jax.random.key(0), CONFIG)
+
+
 def test_field_choices_are_what_the_config_accepts():
     assert field_choices(gp.GPConfig, "selection") == gp.SELECTION_RULES == ("lcb", "probability")
     for value in field_choices(gp.GPConfig, "hyperparameters"):
