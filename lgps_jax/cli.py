@@ -117,6 +117,10 @@ def _cornell_scene(root: str | Path, scene_id: str):
         return load_cornell(root, scene_ids=[scene_id])[0]
 
 
+def _count(n: int, noun: str) -> str:
+    return f"{n} {noun}{'' if n == 1 else 's'}"
+
+
 def _candidate_config(backgrounds: str | None, image: Path):
     """The generator's config for ``image``. Without ``--backgrounds``, the empty-table images of the
     Cornell-layout dataset the image lies in (``ROOT/backgrounds`` for ``ROOT/01/pcd0100r.png``), when
@@ -197,7 +201,7 @@ def cmd_fit(args) -> int:
                                               "label_jitter": dataclasses.asdict(jitter),
                                               "implicit_negatives": dataclasses.asdict(implicit) if implicit else None,
                                               "n_codes": len(labels) * jitter.codes_per_label})
-    print(f"{args.out}: fitted on {len(labels)} labels ({n_pos} positive) from {len(scenes)} scenes")
+    print(f"{args.out}: fitted on {_count(len(labels), 'label')} ({n_pos} positive) from {_count(len(scenes), 'scene')}")
     if n_pos == 0:
         print("no positive label: `lgps select` chooses a random candidate until the store has one "
               "(lgps_jax.gp.selection_key)", file=sys.stderr)
