@@ -175,6 +175,22 @@ def _implicit_candidates(scene: Scene, config: CandidateConfig | None, seed: int
                             "candidates (pass them, or implicit=None to fit on the labels alone)") from e
 
 
+def _checked_labels(scene_id: str, grasps, is_positive) -> tuple[np.ndarray, np.ndarray]:
+    """One scene's labels as ``(K, 5)`` float32 grasps and ``(K,)`` bool, or a ValueError saying what is wrong."""
+    g, y = np.asarray(grasps, np.float32), np.asarray(is_positive)
+    g = g.reshape(0, 5) if g.size == 0 else g
+    if g.ndim != 2 or g.shape[1] != 5 or not np.isfinite(g).all():
+        raise ValueError(f"fit_model: the grasps of scene {scene_id} are {g.dtype} {g.shape}"
+                         f"{'' if np.isfinite(g).all() else ' with non-finite values'}; expected finite "
+                         "(K, 5) [x, y, theta, width, height]")
+    if y.shape != (len(g),):
+        raise ValueError(f"fit_model: scene {scene_id} has {len(g)} grasps but labels of shape {y.shape}")
+    if y.dtype != bool and not np.isin(y, (0, 1)).all():
+        raise ValueError(f"fit_model: the labels of scene {scene_id} hold {np.unique(y).tolist()}; expected "
+                         "bool (or 0 / 1): True for positive")
+    return g, y.astype(bool)
+
+
 def fit_model(
     encoder: Encoder,
     scenes: list[Scene],
@@ -208,9 +224,7 @@ def fit_model(
     rng = np.random.default_rng(implicit.seed) if implicit else None
     used, copies, labels = [], [], []
     for i, (scene, g, y) in enumerate(zip(scenes, grasps, is_positive)):
-        g, y = np.asarray(g, np.float32).reshape(-1, 5), np.asarray(y, bool).reshape(-1)
-        if len(g) != len(y):
-            raise ValueError(f"fit_model: scene {scene.scene_id} has {len(g)} grasps but {len(y)} labels")
+        g, y = _checked_labels(scene.scene_id, g, y)
         if len(g) == 0:
             continue
         c = jitter_grasps(g, dataclasses.replace(jitter, seed=jitter.seed + i)).reshape(-1, 5)  # other draws per scene

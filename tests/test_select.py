@@ -85,9 +85,16 @@ def test_grasp_height_on_a_step():
     assert float(grasp_height(depth, jnp.array([10.0, 20.0, 0.0, 10.0, 38.0]))) == pytest.approx(1.0, abs=1e-5)
 
 
-def test_fit_model_rejects_mismatched_labels(scenes, encoder):
-    with pytest.raises(ValueError, match="pcd0100 has 3 grasps but 2 labels"):
+def test_fit_model_rejects_malformed_labels(scenes, encoder):
+    with pytest.raises(ValueError, match=r"pcd0100 has 3 grasps but labels of shape \(2,\)"):
         fit_model(encoder, [scenes[0]], [scenes[0].positives[:3]], [np.ones(2, bool)])
+    grasps = scenes[0].positives[:3]
+    for bad, message in ((grasps[:, :3], r"are float32 \(3, 3\); expected finite \(K, 5\)"),
+                         (grasps * np.nan, r"are float32 \(3, 5\) with non-finite values")):
+        with pytest.raises(ValueError, match=rf"fit_model: the grasps of scene pcd0100 {message}"):
+            fit_model(encoder, [scenes[0]], [bad], [np.ones(3, bool)])
+    with pytest.raises(ValueError, match=r"the labels of scene pcd0100 hold \[0, 2\]; expected bool"):
+        fit_model(encoder, [scenes[0]], [grasps], [np.array([0, 2, 2])])
     with pytest.raises(ValueError, match="1 scenes, 0 grasp arrays and 0 label arrays"):
         fit_model(encoder, [scenes[0]], [], [])
 
