@@ -25,6 +25,6 @@ def check_rgbd(rgb: np.ndarray, depth: np.ndarray) -> tuple[np.ndarray, np.ndarr
     if min(rgb.shape[:2]) < 16:
         raise ValueError(f"image too small for candidate generation: {rgb.shape[:2]}, expected >= 16x16")
     if message := depth_holes(depth):
-        raise ValueError(f"{message}: an inpainted depth image (lgps_jax.data.readers.fill_depth_holes)")
+        raise ValueError(f"{message} (inpaint the holes first: lgps_jax.data.readers.fill_depth_holes)")
     # OpenCV wants C-contiguous buffers; a channel-flipped view (bgr[..., ::-1]) is not one.
     return np.ascontiguousarray(rgb), depth.astype(np.float32, copy=False)

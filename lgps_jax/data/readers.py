@@ -70,14 +70,19 @@ def read_depth(path: Path, shape: tuple[int, int] | None = None, fill_holes: boo
     return depth
 
 
+def _hole_mask(depth: np.ndarray) -> np.ndarray:
+    """Where an RGB-D sensor measured nothing: a non-finite value, or zero or below."""
+    return ~(np.isfinite(depth) & (depth > 0))
+
+
 def depth_holes(depth: np.ndarray) -> str | None:
     """What is wrong with a depth image ``(H, W)``'s values, or ``None`` when all are finite and > 0."""
-    finite = np.isfinite(depth)
-    bad = ~finite | (np.where(finite, depth, 1) <= 0)
-    if not bad.any():
+    holes = _hole_mask(depth)
+    if not holes.any():
         return None
-    y, x = np.argwhere(bad)[0]
-    return (f"depth has {int((~finite).sum())} non-finite values and {int((bad & finite).sum())} at or below 0 "
+    y, x = np.argwhere(holes)[0]
+    non_finite = int((~np.isfinite(depth)).sum())
+    return (f"depth has {non_finite} non-finite values and {int(holes.sum()) - non_finite} at or below 0 "
             f"(first {depth[y, x]} at row {y}, column {x}); expected finite, positive depth everywhere")
 
 
@@ -92,7 +97,7 @@ def fill_depth_holes(depth: np.ndarray, source: str | Path = "depth") -> np.ndar
     depth = np.asarray(depth, np.float32)
     if depth.ndim != 2:
         raise DataError(f"{source}: depth of shape {depth.shape}; expected (H, W)")
-    holes = ~(np.isfinite(depth) & (depth > 0))
+    holes = _hole_mask(depth)
     if not holes.any():
         return depth
     if holes.all():
