@@ -7,7 +7,6 @@ import gzip
 import json
 import platform
 import sys
-import tempfile
 import time
 import warnings
 import zlib
@@ -16,28 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
+from lgps_jax.outputs import OutputError, output_folder  # noqa: F401  (the scripts import it from here)
+
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_CORNELL = REPO.parent / "shared" / "data" / "cornell"
-
-
-class OutputError(OSError):
-    """An output folder that cannot be made or written to (a file in the way, no permission)."""
-
-
-def output_folder(path: str | Path) -> Path:
-    """Makes ``path`` a folder this process can write to, before a script's minutes of work go into it.
-
-    Raises :class:`OutputError` naming the folder when it cannot be made or written to.
-    """
-    path = Path(path)
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryFile(dir=path):
-            pass
-    except OSError as e:
-        raise OutputError(f"output folder {path} cannot be written ({e.strerror or e}); "
-                          "expected a folder, or a path where one can be made") from None
-    return path
 
 
 @contextlib.contextmanager

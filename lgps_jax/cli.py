@@ -28,6 +28,7 @@ from lgps_jax.checkpoint import CheckpointError
 from lgps_jax.candidates import NoObjectError
 from lgps_jax.data import DataError
 from lgps_jax.labels import LabelStoreError
+from lgps_jax.outputs import output_folder
 
 MODEL_KIND = "lgps_model"
 # The checkout an editable install runs from: experiments/ lives here, ../shared beside it.
@@ -169,6 +170,7 @@ def cmd_fit(args) -> int:
     from lgps_jax.labels import labels_by_scene, read_labels
     from lgps_jax.select import DEFAULT_VAE, fit_model, load_encoder
 
+    output_folder(Path(args.out).parent)
     vae = args.vae or DEFAULT_VAE
     labels = read_labels(args.store)
     if not labels:
@@ -222,6 +224,8 @@ def cmd_select(args) -> int:
     from lgps_jax.select import select
 
     scene = _read_scene(args.image, args.depth, args.fill_depth_holes)
+    out = Path(args.out) if args.out else Path(f"{scene.scene_id}_selection.png")
+    output_folder(out.parent)
     model, meta = load_model(args.model, args.vae)
     generator = _candidate_config(args.backgrounds, scene.path)
     try:
@@ -234,7 +238,6 @@ def cmd_select(args) -> int:
               "z": sel.z, "score": float(sel.scores[sel.index]), "candidate": sel.index,
               "n_candidates": int(len(sel.candidates)), "chosen_by": chosen_by,
               "backgrounds": generator.background_dir, "model": str(args.model)}
-    out = Path(args.out) if args.out else Path(f"{scene.scene_id}_selection.png")
     _draw_selection(scene.rgb, sel, out)
     result["figure"] = str(out)
     if args.json:
@@ -273,6 +276,8 @@ def cmd_candidates(args) -> int:
         scene = _read_scene(args.rgb, args.depth, args.fill_depth_holes)
     else:
         scene = _cornell_scene(args.root, args.scene)
+    out = Path(args.out) if args.out else Path(f"{scene.scene_id}_candidates.png")
+    output_folder(out.parent)
     try:
         candidates = generate(scene.rgb, scene.depth, _candidate_config(args.backgrounds, scene.path), seed=args.seed)
     except NoObjectError as e:
@@ -280,7 +285,6 @@ def cmd_candidates(args) -> int:
     config = PatchConfig(size=args.patch_size, scale=args.scale)
     pick = np.linspace(0, len(candidates) - 1, min(args.patches, len(candidates))).round().astype(int)
     patches = np.asarray(extract_patches(make_image7(scene.rgb, scene.depth, config), candidates[pick], config))
-    out = Path(args.out) if args.out else Path(f"{scene.scene_id}_candidates.png")
     _draw_candidates(scene, candidates, pick, patches, out)
     print(f"{scene.scene_id}: {len(candidates)} candidates; {len(pick)} patches of {args.patch_size} px "
           f"(RGB / depth / normals) drawn in {out}")

@@ -33,6 +33,7 @@ from lgps_jax.candidates import CandidateConfig, NoObjectError
 from lgps_jax.data.scene import Scene
 from lgps_jax.geometry import grasp_to_rect
 from lgps_jax.label_jitter import LabelJitter
+from lgps_jax.outputs import output_folder
 from lgps_jax.patches import PatchConfig
 from lgps_jax.select import DEFAULT_VAE, Encoder, fit_model, grasp_height, load_encoder, select
 from lgps_jax.sim.dataset import DatasetConfig, SimView, make_view
@@ -461,6 +462,7 @@ def main(argv=None) -> dict:
     import tqdm
 
     args = parse_args(argv)
+    out = output_folder(args.out)
     if args.tiny:
         encoder, vae = tiny_encoder(), "tiny (untrained)"
         config = DemoConfig(views=args.views, seed=args.seed, gp=dataclasses.replace(DemoConfig.gp, steps=50))
@@ -477,8 +479,6 @@ def main(argv=None) -> dict:
     trial = run_trial(encoder, config, ("LGPS",), backend, args.menagerie_root,
                       progress=lambda xs: tqdm.tqdm(xs, desc="views", unit="view"))
     print(table(trial, ("LGPS",)))
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     contact_sheet(trial, "LGPS", out / "demo.png")
     result = {**summary(trial, ("LGPS",))["LGPS"], "vae": vae, "backend": backend, "seconds": trial.seconds,
               "views_detail": [{"seed": r.view.seed, "part": r.parts["LGPS"], "preferred": r.preferred["LGPS"],

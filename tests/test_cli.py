@@ -195,6 +195,9 @@ def test_fit_errors(fitted, vae, tmp_path, capsys):
     code, _, err = run(["fit", store, "--vae", corrupt, "--out", out], capsys)
     assert code == 1 and "corrupt" in err
     assert not out.exists() and "Traceback" not in err
+    (tmp_path / "file").write_text("in the way")
+    code, _, err = run(["fit", store, "--vae", vae, "--out", tmp_path / "file" / "m.msgpack"], capsys)
+    assert code == 1 and f"output folder {tmp_path / 'file'} cannot be written" in err  # checked before the fit
 
 
 def test_select_prints_json_and_draws(fitted, scene_files, tmp_path, capsys):
@@ -265,6 +268,9 @@ def test_select_errors(fitted, scene_files, tmp_path, capsys):
     assert code == 0 and 0 <= json.loads(out)["score"] <= 1, err
     code, _, err = run(["select", rgb, depth, "--model", tmp_path / "none.msgpack"], capsys)
     assert code == 1 and "does not exist" in err
+    (tmp_path / "file").write_text("in the way")
+    code, _, err = run(["select", rgb, depth, "--model", model, "--out", tmp_path / "file" / "x.png"], capsys)
+    assert code == 1 and f"output folder {tmp_path / 'file'} cannot be written" in err
     code, _, err = run(["select", rgb, depth, "--model", model, "--backgrounds", tmp_path / "nobg"], capsys)
     assert code == 1 and "--backgrounds" in err
     # A VAE of another latent size than the model's codes is refused before anything is encoded.
