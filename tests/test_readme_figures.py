@@ -644,3 +644,44 @@ def test_the_online_target_read_as_a_score_of_80_percent_is_quoted():
     assert (f"on Cornell random labels reach it after {co:.0f} labels, corrections after {cc:.0f} (ratio {cr:.2f}, "
             f"missed); on the simulated set after {so:.0f} and {sc:.0f} ({sr:.2f}, met)") in FLAT["README.md"]
     assert cr > 0.5 >= sr
+
+
+def test_the_inducing_points_runs_are_quoted():
+    """512 against 128 inducing points with the implicit negatives: paired counts and means, as quoted."""
+    folder = RESULTS / "inducing512"
+
+    def many(budget: str) -> bool:
+        return budget == "all" or int(budget) >= 110
+
+    counts, means = {}, {}
+    for seed in (0, 5, 10, 15):
+        per_budget = json.loads((folder / f"paired_s{seed}.json").read_text())["methods"]["LGPS"]["per_budget"]
+        counts[seed] = [sum(v[k] for b, v in per_budget.items() if sel(b)) for sel in (many, lambda b: not many(b))
+                        for k in ("gained", "lost")]
+        assert per_budget["10"]["same_grasp"] == per_budget["10"]["trials"]  # both exact GPs at 10 labels
+        for m in (128, 512):
+            run = json.loads((folder / f"s{seed}_m{m}_sweep.json").read_text())
+            assert _card(run["_meta"]) == "H100" and run["_meta"]["gp_config"]["num_inducing"] == m
+            assert run["_meta"]["implicit_negatives"] is not None
+            lgps = run["LGPS"]
+            means[seed, m] = (np.mean([v["mean"] for b, v in lgps.items() if many(b)]), lgps["340"]["mean"])
+    gained, lost = (sum(counts[s][i] for s in (5, 10, 15)) for i in (0, 1))
+    few_gained, few_lost = (sum(counts[s][i] for s in (5, 10, 15)) for i in (2, 3))
+    results, readme = FLAT["experiments/RESULTS.md"], FLAT["README.md"]
+    assert f"from 110 labels on, they gain {gained} choices and lose {lost} (p = {sign_test_p(gained, lost):.0e})" in readme
+    assert (f"512 points gain {gained} choices and lose {lost} (p = {sign_test_p(gained, lost):.0e})" in results
+            and f"they gain {few_gained} and lose {few_lost} (p = {sign_test_p(few_gained, few_lost):.2f})" in results)
+    validation = " / ".join(f"{means[s, 512][0]:.1f}" for s in (5, 10, 15))
+    assert f"is {validation} % against {' / '.join(f'{means[s, 128][0]:.1f}' for s in (5, 10, 15))} %" in results
+    (m128, at340_128), (m512, at340_512) = means[0, 128], means[0, 512]
+    assert (f"they score {m512:.1f} % against {m128:.1f} % from 110 labels on, but {at340_512:.1f} % against "
+            f"{at340_128:.1f} % at 340 labels") in readme
+    cpu = json.loads((folder / "table_cpu_m512_sweep.json").read_text())
+    committed = json.loads((RESULTS / "cornell_sweep.json").read_text())
+    seconds = (cpu["_meta"]["timings"]["LGPS"]["sweep_seconds"], committed["_meta"]["timings"]["LGPS"]["sweep_seconds"])
+    assert cpu["_meta"]["gp_config"]["num_inducing"] == 512 and cpu["_meta"]["machine"]["backend"] == "cpu"
+    assert f"takes {seconds[0]:.1f} s against {seconds[1]:.1f} s at 128 ({seconds[0] / seconds[1]:.1f}x)" in results
+    scores = " / ".join(f"{cpu['LGPS'][b]['mean']:.1f}" for b in ("10", "20", "40", "80", "160", "320", "all"))
+    assert f"It scores {scores} % at 10 ... all labels" in results
+    paired = json.loads((folder / "paired_table_cpu.json").read_text())["methods"]["LGPS"]
+    assert f"it gains {paired['gained']} choices and loses {paired['lost']} (p = {paired['sign_test_p']:.2f}" in results
