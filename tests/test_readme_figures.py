@@ -669,6 +669,7 @@ def test_the_inducing_points_runs_are_quoted():
     few_gained, few_lost = (sum(counts[s][i] for s in (5, 10, 15)) for i in (2, 3))
     results, readme = FLAT["experiments/RESULTS.md"], FLAT["README.md"]
     assert f"from 110 labels on, they gain {gained} choices and lose {lost} (p = {sign_test_p(gained, lost):.0e})" in readme
+    assert f"`--inducing 512` (the sweeps and `lgps fit`) gained {gained} choices and lost {lost} from 110" in readme
     assert (f"512 points gain {gained} choices and lose {lost} (p = {sign_test_p(gained, lost):.0e})" in results
             and f"they gain {few_gained} and lose {few_lost} (p = {sign_test_p(few_gained, few_lost):.2f})" in results)
     validation = " / ".join(f"{means[s, 512][0]:.1f}" for s in (5, 10, 15))
