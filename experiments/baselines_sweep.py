@@ -260,7 +260,7 @@ def main(argv=None):
     ap.add_argument("--merge", nargs="+", type=Path, default=None, metavar="FOLDER",
                     help="only merge the results of earlier calls written to these folders into --out")
     args = ap.parse_args(argv)
-    output_folder(args.out)
+    out = output_folder(args.out)
     if args.merge:
         return merge_folders(args.merge, Path(args.out))
 
@@ -308,7 +308,6 @@ def main(argv=None):
                   f"{row['mean']:5.1f} +- {row['std']:4.1f} %, kept steps {row['best_step']}", flush=True)
         print(f"  {name}: {seconds:.1f} s", flush=True)
 
-    out = Path(args.out)
     meta = {"timings": timings, "load_seconds": load_seconds, "machine": machine_info(), "seed": args.seed,
             "replicates": replicates, "budgets": [budget_key(problem, b) for b in range(len(budgets))],
             "tiny": args.tiny, "draws_match_cornell_sweep": draws_match,

@@ -24,7 +24,6 @@ from __future__ import annotations
 import argparse
 import json
 from functools import partial
-from pathlib import Path
 
 import lgps_jax  # noqa: F401  (sets XLA_FLAGS before jax starts)
 
@@ -129,7 +128,7 @@ def main(argv=None) -> dict:
                         default=gp.GPConfig.elbo_predictive, help="GPConfig.elbo_predictive of every fit")
     parser.add_argument("--out", default="experiments/results")
     args = parser.parse_args(argv)
-    output_folder(args.out)
+    out = output_folder(args.out)
     config = gp.GPConfig(elbo_predictive=args.elbo_predictive)
     results = {**bench(args.batch, args.codes, args.inner, args.repeats, config), "batch": args.batch,
                "codes": args.codes, "inner": args.inner, "repeats": args.repeats,
@@ -139,7 +138,6 @@ def main(argv=None) -> dict:
     backend = results["machine"]["backend"]
     stem = f"batching_{backend}" + ("" if config.elbo_predictive == gp.GPConfig.elbo_predictive
                                     else f"_{config.elbo_predictive}")
-    out = Path(args.out)
     (out / f"{stem}.json").write_text(json.dumps(results, indent=2))
 
     names = list(results["pieces"]) + ["whole fit (100 steps)"]

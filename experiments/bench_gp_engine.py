@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-from pathlib import Path
 
 import lgps_jax  # noqa: F401  (sets XLA_FLAGS before jax starts)
 
@@ -60,13 +59,12 @@ def main(argv=None) -> dict:
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--out", default="experiments/results")
     args = parser.parse_args(argv)
-    output_folder(args.out)
+    out = output_folder(args.out)
     config = gp.GPConfig()
     sizes = [int(s) for s in args.sizes.split(",")]
     results = {"sizes": {str(n): bench_size(n, config, args.repeats) for n in sizes},
                "gp_config": {"num_inducing": config.num_inducing, "steps": config.steps, "kernel": config.kernel},
                "repeats": args.repeats, "machine": machine_info()}
-    out = Path(args.out)
     (out / "gp_engine.json").write_text(json.dumps(results, indent=2))
 
     fig, ax = plt.subplots(figsize=(6, 3.5))

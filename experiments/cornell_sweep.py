@@ -178,7 +178,7 @@ def main(argv=None, prog: str | None = None):
     label_jitter.add_arguments(ap)
     implicit_negatives.add_arguments(ap)
     args = ap.parse_args(argv)
-    output_folder(args.out)
+    out = output_folder(args.out)
     gp_config = gp.GPConfig(steps=args.gp_steps, num_inducing=args.inducing, hyperparameters=args.hyperparameters,
                             kernel=args.kernel, lengthscale=args.lengthscale, selection=args.selection)
     known = {"LGPS": lgps_method(gp_config), "Ours-LR": logreg_method(LogRegConfig(), gp_config),
@@ -223,7 +223,6 @@ def main(argv=None, prog: str | None = None):
         print(f"{name:8s} {row}  sweep {seconds:.2f}s" + (f", loop {timings[name]['loop_seconds']:.2f}s "
               f"(x{timings[name]['speedup']:.1f})" if "loop_seconds" in timings[name] else ""), flush=True)
 
-    out = Path(args.out)
     payload = {**summary, "_meta": {"timings": timings, "machine": machine_info(), "gp_config": dataclasses.asdict(gp_config),
                                     "replicates": args.replicates, "seed": args.seed, **info,
                                     "test_scenes": problem.test_scenes.tolist()}}

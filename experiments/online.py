@@ -132,7 +132,7 @@ def main(argv=None) -> dict:
     ap.add_argument("--replot", default=None, metavar="JSON",
                     help="only redraw the PNG beside a saved run's JSON (nothing is computed)")
     args = ap.parse_args(argv)
-    output_folder(args.out)
+    out = output_folder(args.out)
     if args.replot is not None:
         saved = Path(args.replot)
         try:
@@ -216,7 +216,6 @@ def main(argv=None) -> dict:
             "online_hyperparameters": args.online_hyperparameters,
             "seed": args.seed,
             "stream_length": length, "target_80": target}
-    out = Path(args.out)
     payload = {**results, "_meta": meta}
     (out / f"{tag}.json").write_text(json.dumps(payload, indent=1))
     plot(payload, out / f"{tag}.png")

@@ -82,8 +82,7 @@ def main(argv=None) -> None:
     ap.add_argument("--cornell-only", action="store_true",
                     help="leave the simulated dataset out (JOB=bench-select and the Cornell jobs need only Cornell)")
     args = ap.parse_args(argv)
-    output_folder(args.out)
-    out = Path(args.out)
+    out = output_folder(args.out)
     if args.physics:
         pack_physics(out, args.python_version)
         _download(DEVICE_WHEELS, out / "wheels", args.python_version)  # gpjax: lgps_jax imports it

@@ -170,7 +170,7 @@ def main(argv=None):
     label_jitter.add_arguments(ap)
     implicit_negatives.add_arguments(ap)
     args = ap.parse_args(argv)
-    output_folder(args.out)
+    out = output_folder(args.out)
     explicit = parse_budgets(args.budgets) if args.budgets else None
 
     scenes = load_scenes(args.root)
@@ -215,7 +215,6 @@ def main(argv=None):
         row = figures(summary[name], ("0", "4", "8", "24", "48", "96", "all"))
         print(f"{name:8s} (rectangle %, part rule %) {row}  sweep {steady:.2f}s", flush=True)
 
-    out = Path(args.out)
     payload = {**summary, "_meta": {"timings": timings, "machine": machine_info(), "vae": vae,
                                     "gp_config": dataclasses.asdict(gp_config), "replicates": args.replicates,
                                     "seed": args.seed, "encode_seconds": t_encode, "generator_mask_iou": float(np.mean(iou)),

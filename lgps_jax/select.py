@@ -179,9 +179,10 @@ def _checked_labels(scene_id: str, grasps, is_positive) -> tuple[np.ndarray, np.
     """One scene's labels as ``(K, 5)`` float32 grasps and ``(K,)`` bool, or a ValueError saying what is wrong."""
     g, y = np.asarray(grasps, np.float32), np.asarray(is_positive)
     g = g.reshape(0, 5) if g.size == 0 else g
-    if g.ndim != 2 or g.shape[1] != 5 or not np.isfinite(g).all():
+    finite = bool(np.isfinite(g).all())
+    if g.ndim != 2 or g.shape[1] != 5 or not finite:
         raise ValueError(f"fit_model: the grasps of scene {scene_id} are {g.dtype} {g.shape}"
-                         f"{'' if np.isfinite(g).all() else ' with non-finite values'}; expected finite "
+                         f"{'' if finite else ' with non-finite values'}; expected finite "
                          "(K, 5) [x, y, theta, width, height]")
     if y.shape != (len(g),):
         raise ValueError(f"fit_model: scene {scene_id} has {len(g)} grasps but labels of shape {y.shape}")
