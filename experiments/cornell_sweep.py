@@ -162,6 +162,8 @@ def main(argv=None, prog: str | None = None):
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--gp-steps", type=int, default=gp.GPConfig.steps)
     ap.add_argument("--inducing", type=int, default=gp.GPConfig.num_inducing)
+    ap.add_argument("--batch-size", type=int, default=gp.GPConfig.batch_size,
+                    help="codes per ELBO step (GPConfig.batch_size; default: every code)")
     ap.add_argument("--hyperparameters", choices=field_choices(gp.GPConfig, "hyperparameters"),
                     default=gp.GPConfig.hyperparameters, help="which kernel hyperparameters the ELBO fit learns")
     ap.add_argument("--kernel", choices=field_choices(gp.GPConfig, "kernel"), default=gp.GPConfig.kernel)
@@ -179,7 +181,8 @@ def main(argv=None, prog: str | None = None):
     implicit_negatives.add_arguments(ap)
     args = ap.parse_args(argv)
     out = output_folder(args.out)
-    gp_config = gp.GPConfig(steps=args.gp_steps, num_inducing=args.inducing, hyperparameters=args.hyperparameters,
+    gp_config = gp.GPConfig(steps=args.gp_steps, num_inducing=args.inducing,
+                            batch_size=args.batch_size, hyperparameters=args.hyperparameters,
                             kernel=args.kernel, lengthscale=args.lengthscale, selection=args.selection)
     known = {"LGPS": lgps_method(gp_config), "Ours-LR": logreg_method(LogRegConfig(), gp_config),
              "LGPS-quadratic": lgps_method(dataclasses.replace(gp_config, elbo_predictive="quadratic")),

@@ -96,6 +96,13 @@ class GPConfig:
         ``experiments/RESULTS.md``, label-budget sweep).
         Every committed result uses ``"gpjax"``; scoring candidates (:func:`predict`) always does.
       num_inducing: M; budgets up to M are exact (inducing = training points).
+      batch_size: codes per ELBO step. ``None``: every code, the exact ELBO. ``B``: with more than
+        ``B`` labeled codes each step sums the data term over ``B`` of them, scaled to all (Hensman
+        et al. 2015's stochastic estimate, unbiased), taking consecutive windows of one random order
+        of the codes so that every code counts alike; with at most ``B`` it is the exact ELBO.
+        For pools far larger than Cornell folder 01's, where a step must not grow with the pool:
+        there, at ``B = 512``, the every-budget sweep ran 4.4x faster on an H100 but gained 128
+        choices and lost 197 against the exact fits (``experiments/results/minibatch/``).
       steps, learning_rate: Adam iterations and step size of the ELBO fit.
       lengthscale: initial lengthscale, as a multiple of the labels' mean pairwise distance.
       variance: initial kernel variance.
@@ -120,6 +127,7 @@ class GPConfig:
     kernel_engine: Literal["matmul", "pairwise"] = "matmul"
     elbo_predictive: Literal["gpjax", "quadratic"] = "gpjax"
     num_inducing: int = 128
+    batch_size: int | None = None
     steps: int = 100
     learning_rate: float = 0.05
     lengthscale: float = 1.0
@@ -134,8 +142,8 @@ class GPConfig:
         # Checked here, not where they are used: there most are compared with one value, so an
         # unknown one would silently act as another (a misspelt "fixed" would learn the kernel).
         check_choices(self)
-        for name in ("num_inducing", "steps"):
-            if getattr(self, name) < 1:
+        for name in ("num_inducing", "steps", "batch_size"):
+            if getattr(self, name) is not None and getattr(self, name) < 1:
                 raise ValueError(f"GPConfig.{name}: got {getattr(self, name)}; expected >= 1")
 
 
@@ -200,16 +208,22 @@ def parked_slots(num_inducing: int, n_dims: int, dtype=jnp.float32) -> jax.Array
     return _FAR * (1.0 + jnp.arange(num_inducing, dtype=dtype))[:, None] * jnp.ones((1, n_dims), dtype)
 
 
+def random_order(mask, key) -> jax.Array:
+    """``(N,)`` row indices: the masked-in rows of ``mask (N,)`` first, in a random order.
+
+    Each row's sort key depends on its index alone (``fold_in``), so padding changes nobody's order.
+    """
+    n = mask.shape[0]
+    priority = jax.vmap(lambda i: jax.random.uniform(jax.random.fold_in(key, i)))(jnp.arange(n))
+    return jnp.argsort(jnp.where(mask, priority, 2.0))
+
+
 def _fill_slots(codes, mask, key, num_slots: int) -> tuple[jax.Array, jax.Array]:
     """``num_slots`` inputs ``(M, D)`` from the masked-in rows of ``codes (N, D)``, in a random
-    order, the slots left over parked far away (:func:`parked_slots`); and which slots hold a row.
-
-    Each row's sort key depends on its index alone (``fold_in``), so padding ``codes`` changes
-    nobody's order.
-    """
+    order (:func:`random_order`), the slots left over parked far away (:func:`parked_slots`); and
+    which slots hold a row."""
     n, d = codes.shape
-    priority = jax.vmap(lambda i: jax.random.uniform(jax.random.fold_in(key, i)))(jnp.arange(n))
-    order = jnp.argsort(jnp.where(mask, priority, 2.0))
+    order = random_order(mask, key)
     slots = order[:num_slots] if n >= num_slots else jnp.concatenate([order, jnp.full((num_slots - n,), -1)])
     used = (slots >= 0) & mask[jnp.clip(slots, 0)]
     return jnp.where(used[:, None], codes[jnp.clip(slots, 0)], parked_slots(num_slots, d, codes.dtype)), used
@@ -260,16 +274,33 @@ def quadratic_moments(q, codes) -> tuple[jax.Array, jax.Array]:
 
 
 @_float32_products
-def negative_elbo(q, codes, labels, labels_mask, config: GPConfig = GPConfig()):
+def negative_elbo(q, codes, labels, labels_mask, config: GPConfig = GPConfig(), data_weight=1.0):
     """-ELBO of the classifier on padded labels: codes (N, D), labels (N,) in {0, 1}, mask (N,);
-    the marginals computed as ``config.elbo_predictive`` says."""
+    the marginals computed as ``config.elbo_predictive`` says; the data term times ``data_weight``
+    (a minibatch's share of all the codes, :func:`minibatch`)."""
     if config.elbo_predictive == "quadratic":
         mean, variance = quadratic_moments(q, codes)
     else:
         qx = q.condition(None)(codes, covariance="diagonal")
         mean, variance = qx.mean, qx.variance
     ell = q.model.likelihood.expected_log_likelihood(labels[:, None], mean[:, None], variance[:, None])
-    return -(jnp.sum(jnp.where(labels_mask, ell.reshape(-1), 0.0)) - q.prior_kl())
+    return -(data_weight * jnp.sum(jnp.where(labels_mask, ell.reshape(-1), 0.0)) - q.prior_kl())
+
+
+def minibatch(order, labels_mask, step, batch_size: int) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """Step ``step``'s rows ``(B,)``, their mask ``(B,)`` and the data term's weight ``()``.
+
+    ``order (N,)`` is :func:`random_order` of ``labels_mask (N,)``. With ``n`` masked-in rows and
+    ``n > B`` the step takes the ``step``-th window of ``B`` consecutive rows of that order (wrapping
+    round, so distinct rows) and weighs them ``n / B``; with ``n <= B`` it takes every masked-in row
+    at weight 1, the exact ELBO. Both under one trace, since ``n`` is a traced count.
+    """
+    n = jnp.sum(labels_mask, dtype=jnp.int32)
+    window = (step * batch_size + jnp.arange(batch_size)) % jnp.maximum(n, 1)
+    every = n <= batch_size
+    rows = jnp.where(every, order[:batch_size], order[window])
+    weight = jnp.where(every, 1.0, n / batch_size)
+    return rows, labels_mask[rows], weight
 
 
 @partial(jax.jit, static_argnames="config")
@@ -297,13 +328,18 @@ def fit(codes, labels, labels_mask, key, config: GPConfig = GPConfig()) -> Prefe
     # Inducing inputs move only when there are more labels than inducing points; otherwise they
     # *are* the labels (exact GP). Decided on the labels' count, not on the padded length.
     learn_inducing = labels_mask.sum() > config.num_inducing
+    batched = config.batch_size is not None and config.batch_size < codes.shape[0]
+    order = random_order(labels_mask, key)
 
-    def loss(p):
-        return negative_elbo(eqx.combine(p, static), codes, labels, labels_mask, config)
+    def loss(p, i):
+        if not batched:
+            return negative_elbo(eqx.combine(p, static), codes, labels, labels_mask, config)
+        rows, mask, weight = minibatch(order, labels_mask, i, config.batch_size)
+        return negative_elbo(eqx.combine(p, static), codes[rows], labels[rows], mask, config, weight)
 
-    def step(carry, _):
+    def step(carry, i):
         p, state = carry
-        value, grads = jax.value_and_grad(loss)(p)
+        value, grads = jax.value_and_grad(loss)(p, i)
         grads = eqx.tree_at(lambda q: q.inducing_inputs.value, grads,
                             replace_fn=lambda g: jnp.where(learn_inducing, g, 0.0))
         grads = frozen_kernel_gradients(grads, config)
@@ -312,7 +348,7 @@ def fit(codes, labels, labels_mask, key, config: GPConfig = GPConfig()) -> Prefe
         updates, state = optimizer.update(grads, state, p)
         return (optax.apply_updates(p, updates), state), value
 
-    (params, _), _ = jax.lax.scan(step, (params, optimizer.init(params)), None, length=config.steps)
+    (params, _), _ = jax.lax.scan(step, (params, optimizer.init(params)), jnp.arange(config.steps))
     return PreferenceGP(q=eqx.combine(params, static), positives=positive_count(labels, labels_mask))
 
 

@@ -180,6 +180,50 @@ def test_vmapped_fits_equal_single_fits():
         np.testing.assert_allclose(batched[i], single, atol=1e-4)
 
 
+def test_minibatches_take_each_label_once_per_pass_weighted_to_all():
+    mask = jnp.arange(20) < 12  # 12 labels padded to 20
+    order = gp.random_order(mask, jax.random.key(3))
+    seen = []
+    for step in range(3):
+        rows, in_batch, weight = gp.minibatch(order, mask, step, 4)
+        assert bool(in_batch.all()) and set(np.asarray(rows)) <= set(range(12))
+        assert float(weight) == 3.0
+        seen += list(np.asarray(rows))
+    assert sorted(seen) == list(range(12))
+    # With no more labels than the batch, one step holds them all, at weight 1: the exact ELBO.
+    three = jnp.arange(20) < 3
+    rows, in_batch, weight = gp.minibatch(gp.random_order(three, jax.random.key(3)), three, 5, 4)
+    assert sorted(np.asarray(rows)[np.asarray(in_batch)]) == [0, 1, 2] and float(weight) == 1.0
+
+    x, y = _toy(n=20)
+    model = gp.fit(x, y, mask, jax.random.key(0), CONFIG)
+    elbo = jax.jit(gp.negative_elbo, static_argnames="config")
+    kl = float(model.q.prior_kl())
+    # One pass of the weighted minibatch estimates averages to the ELBO of all the labels.
+    passes = [float(elbo(model.q, x[r], y[r], m, CONFIG, w)) for r, m, w in
+              (gp.minibatch(order, mask, step, 4) for step in range(3))]
+    assert np.mean(passes) == pytest.approx(float(elbo(model.q, x, y, mask, CONFIG)), rel=1e-5)
+    assert len(set(passes)) == 3 and all(p > kl for p in passes)
+
+
+def test_minibatched_fits_are_exact_up_to_the_batch_and_still_learn_past_it():
+    x, y = _toy(n=60)
+    xt = jax.random.normal(jax.random.key(7), (300, 4))
+    batched = dataclasses.replace(CONFIG, batch_size=16)
+    # 12 labels padded to 60: every step sums all 12, so the fit is the exact one.
+    few = jnp.arange(60) < 12
+    np.testing.assert_allclose(gp.predict(gp.fit(x, y, few, jax.random.key(1), batched), xt)[0],
+                               gp.predict(gp.fit(x, y, few, jax.random.key(1), CONFIG), xt)[0], atol=1e-4)
+    # 60 labels, 16 a step: a stochastic fit, which padding leaves as it is and which still separates.
+    model = gp.fit(x, y, jnp.ones(60, bool), jax.random.key(1), batched)
+    padded = gp.fit(jnp.concatenate([x, jnp.zeros((8, 4))]), jnp.concatenate([y, jnp.ones(8)]),
+                    jnp.arange(68) < 60, jax.random.key(1), batched)
+    np.testing.assert_allclose(gp.predict(padded, xt)[0], gp.predict(model, xt)[0], atol=2e-4)
+    exact = gp.predict(gp.fit(x, y, jnp.ones(60, bool), jax.random.key(1), CONFIG), xt)[0]
+    assert not np.allclose(gp.predict(model, xt)[0], exact, atol=1e-3)
+    assert float(jnp.mean((gp.predict(model, xt)[0] > 0.5) == (xt[:, 0] > 0))) > 0.85
+
+
 def test_zero_labels_is_the_prior_and_choice_is_random():
     x, y = _toy()
     model = gp.fit(x, y, jnp.zeros(30, bool), jax.random.key(0), CONFIG)
@@ -211,7 +255,7 @@ def test_selection_scores_follow_the_configured_rule():
 
 @pytest.mark.parametrize("field, value", [("selection", "ucb"), ("kernel", "rbf52"), ("hyperparameters", "fix"),
                                           ("kernel_engine", "dense"), ("elbo_predictive", "solve"),
-                                          ("num_inducing", 0), ("steps", 0)])
+                                          ("num_inducing", 0), ("steps", 0), ("batch_size", 0)])
 def test_config_rejects_unknown_choices_no_inducing_points_and_no_steps(field, value):
     with pytest.raises(ValueError, match=rf"GPConfig.{field}: got {value!r}; expected "):
         dataclasses.replace(CONFIG, **{field: value})

@@ -551,7 +551,7 @@ def test_the_size_groups_gpu_speed_is_quoted():
             f"form, whose vmapped call they hardly change, {quad['table', 4]:.1f}x and {quad['every_budget', 4]:.1f}x, against {quad['table', 1]:.1f}x and "
             f"{quad['every_budget', 1]:.1f}x)") in readme
     assert (f"| {cpu['speedup']:.2f}x CPU, {speed['table', 4]:.1f}x H200 ({speed['every_budget', 4]:.1f}x over every "
-            f"budget); {quad['table', 4]:.1f}x H200 with the opt-in quadratic predictive ({quad['every_budget', 4]:.1f}x) |"
+            f"budget); {quad['table', 4]:.1f}x H200 with the opt-in quadratic predictive ({quad['every_budget', 4]:.1f}x);"
             ) in README  # at a glance
     pairs = {name: json.loads((RESULTS / "gpu" / "size_groups_h200" / f"paired_{name}.json").read_text())["methods"]["LGPS"]
              for name in ("table", "every_budget")}
@@ -686,3 +686,50 @@ def test_the_inducing_points_runs_are_quoted():
     assert f"It scores {scores} % at 10 ... all labels" in results
     paired = json.loads((folder / "paired_table_cpu.json").read_text())["methods"]["LGPS"]
     assert f"it gains {paired['gained']} choices and loses {paired['lost']} (p = {paired['sign_test_p']:.2f}" in results
+
+
+def test_the_minibatch_runs_are_quoted():
+    """Minibatched ELBO steps against the exact ones: times, ratios, scores and paired counts, as quoted."""
+    folder = RESULTS / "minibatch"
+
+    def run(name: str) -> tuple[dict, dict, dict]:
+        payload = json.loads((folder / f"{name}_sweep.json").read_text())
+        (method,) = [k for k in payload if not k.startswith("_")]
+        return payload[method], payload["_meta"]["timings"][method], payload["_meta"]
+
+    def paired(name: str) -> dict:
+        return json.loads((folder / f"{name}.json").read_text())["methods"]["LGPS"]
+
+    results, readme = FLAT["experiments/RESULTS.md"], FLAT["README.md"]
+    committed = json.loads((RESULTS / "cornell_sweep.json").read_text())
+    cpu = {b: run(f"cpu/b{b}" + ("" if b == 512 else "_s100")) for b in (512, 1024, 2048)}
+    for b, (scores, timing, meta) in cpu.items():
+        assert meta["gp_config"]["batch_size"] == b and meta["machine"]["backend"] == "cpu"
+        # Budgets of at most B codes are exact: they choose as the committed run does.
+        assert [scores[k]["mean"] for k in ("0", "10", "20", "40")] == [committed["LGPS"][k]["mean"] for k in ("0", "10", "20", "40")]
+    assert ("take " + ", ".join(f"{cpu[b][1]['sweep_seconds']:.1f}" for b in (512, 1024)) +
+            f" and {cpu[2048][1]['sweep_seconds']:.1f} s, against the committed "
+            f"{committed['_meta']['timings']['LGPS']['sweep_seconds']:.1f} s") in results
+    shown = [" / ".join(f"{s[k]['mean']:.1f}" for k in ("160", "320", "all")) for s, _, _ in cpu.values()]
+    assert f"They score {shown[0]} %, {shown[1]} % and {shown[2]} % at 160 / 320 / all labels" in results
+    counts = [paired(f"cpu/paired_b{b}" + ("" if b == 512 else "_s100")) for b in (512, 1024, 2048)]
+    assert (f"they gain {counts[0]['gained']} choices and lose {counts[0]['lost']} (p = {counts[0]['sign_test_p']:.3f}), "
+            f"{counts[1]['gained']} / {counts[1]['lost']} (p = {counts[1]['sign_test_p']:.2f})") in results
+    loop = run("cpu/b512_loop")[1]
+    assert f"takes {loop['sweep_seconds']:.1f} s against {loop['loop_seconds']:.1f} s ({loop['speedup']:.1f}x)" in results
+
+    batch = {"table_bfull": None, "table_b2048": 2048, "table_b512": 512, "table_b512_quadratic": 512,
+             "full_bfull": None, "full_b512": 512, "full_b512_quadratic": 512}
+    h100 = {name: run(f"h100/{name}") for name in batch}
+    for name, (_, timing, meta) in h100.items():
+        assert _card(meta) == "H100" and not timing["includes_compile"] and meta["gp_config"]["batch_size"] == batch[name]
+        assert f"{timing['sweep_seconds']:.2f} s against {timing['loop_seconds']:.2f} s ({timing['speedup']:.1f}x" in results
+    q = h100["full_b512_quadratic"][1]["speedup"]
+    assert f"{h100['full_b512'][1]['speedup']:.1f}x with gpjax's form and {q:.1f}x with the quadratic one" in readme
+    assert f"; {q:.1f}x H100 over every budget with it and opt-in 512-code minibatches, which lose choices |" in README
+    assert q < 20
+    every = paired("h100/paired_full_b512")
+    assert f"128 gained and 197 lost (p = {every['sign_test_p']:.0e})" in readme and (every["gained"], every["lost"]) == (128, 197)
+    assert every["sign_test_p"] < 0.001
+    exact, batched = h100["full_bfull"][0], h100["full_b512"][0]
+    assert f"{batched['340']['mean']:.1f} % against {exact['340']['mean']:.1f} % at 340 labels" in readme

@@ -234,7 +234,7 @@ def test_the_committed_results_ran_on_the_library_defaults(name):
                       .read_text())["_meta"]
     defaults = dataclasses.asdict(gp.GPConfig())
     # Fields added after these runs, with the value that every earlier run used as their default.
-    older = {"elbo_predictive": "gpjax"}
+    older = {"elbo_predictive": "gpjax", "batch_size": None}
     assert all(defaults[field] == value for field, value in older.items())
     assert set(defaults) - set(meta["gp_config"]) <= set(older)
     assert {**defaults, **meta["gp_config"]} == defaults
