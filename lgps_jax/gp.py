@@ -277,7 +277,7 @@ def quadratic_moments(q, codes) -> tuple[jax.Array, jax.Array]:
 def negative_elbo(q, codes, labels, labels_mask, config: GPConfig = GPConfig(), data_weight=1.0):
     """-ELBO of the classifier on padded labels: codes (N, D), labels (N,) in {0, 1}, mask (N,);
     the marginals computed as ``config.elbo_predictive`` says; the data term times ``data_weight``
-    (a minibatch's share of all the codes, :func:`minibatch`)."""
+    (``n / B`` for a minibatch of ``B`` of ``n`` codes, :func:`minibatch`)."""
     if config.elbo_predictive == "quadratic":
         mean, variance = quadratic_moments(q, codes)
     else:
