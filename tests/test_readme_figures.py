@@ -715,6 +715,11 @@ def test_the_minibatch_runs_are_quoted():
     counts = [paired(f"cpu/paired_b{b}" + ("" if b == 512 else "_s100")) for b in (512, 1024, 2048)]
     assert (f"they gain {counts[0]['gained']} choices and lose {counts[0]['lost']} (p = {counts[0]['sign_test_p']:.3f}), "
             f"{counts[1]['gained']} / {counts[1]['lost']} (p = {counts[1]['sign_test_p']:.2f})") in results
+    (exact, exact_t, _), (batched, batched_t, _) = run("cpu/back_to_back_exact"), run("cpu/back_to_back_b512")
+    assert exact == committed["LGPS"] and batched == cpu[512][0]  # the same choices as the runs above
+    e, b = exact_t["sweep_seconds"], batched_t["sweep_seconds"]
+    assert f"the exact fits took {e:.1f} s and B = 512 {b:.1f} s ({e / b:.1f}x faster)" in results
+    assert f"the table sweep {e / b:.1f}x faster ({b:.1f} s against {e:.1f} s, back to back)" in readme
     loop = run("cpu/b512_loop")[1]
     assert f"takes {loop['sweep_seconds']:.1f} s against {loop['loop_seconds']:.1f} s ({loop['speedup']:.1f}x)" in results
 
