@@ -100,9 +100,9 @@ class GPConfig:
         ``B`` labeled codes each step sums the data term over ``B`` of them, scaled to all (Hensman
         et al. 2015's stochastic estimate, unbiased), taking consecutive windows of one random order
         of the codes so that every code counts alike; with at most ``B`` it is the exact ELBO.
-        For pools far larger than Cornell folder 01's, where a step must not grow with the pool:
-        there, at ``B = 512``, the every-budget sweep ran 4.4x faster on an H100 but gained 128
-        choices and lost 197 against the exact fits (``experiments/results/minibatch/``).
+        Meant for pools far larger than Cornell folder 01's, where a step must not grow with the
+        pool. On folder 01 at ``B = 512`` the every-budget sweep ran 4.4x faster on an H100 but
+        gained 128 choices and lost 197 against the exact fits (``experiments/results/minibatch/``).
       steps, learning_rate: Adam iterations and step size of the ELBO fit.
       lengthscale: initial lengthscale, as a multiple of the labels' mean pairwise distance.
       variance: initial kernel variance.
