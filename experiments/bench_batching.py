@@ -63,7 +63,7 @@ def _repeated(piece, inner: int):
 
 def _step_pieces(config: gp.GPConfig, codes, labels, mask):
     """The pieces of one ELBO step of one fit, each ``args -> array``, with their arguments."""
-    q, _ = gp._initial_family(codes, mask, jax.random.key(0), config)
+    q, _ = gp._initial_family(codes, mask, gp.random_order(mask, jax.random.key(0)), config)
     params, static = eqx.partition(q, eqx.is_inexact_array)
     kernel = q.model.prior.kernel
     z = q.inducing_inputs.value

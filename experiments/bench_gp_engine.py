@@ -39,7 +39,7 @@ def bench_size(n: int, config: gp.GPConfig, repeats: int) -> dict:
     out = {}
     for name, engine in ENGINES.items():
         engine_config = dataclasses.replace(config, kernel_engine=engine)
-        q0, _ = gp._initial_family(codes, mask, jax.random.key(0), engine_config)
+        q0, _ = gp._initial_family(codes, mask, gp.random_order(mask, jax.random.key(0)), engine_config)
         params, static = eqx.partition(q0, eqx.is_inexact_array)
         grad = jax.jit(jax.grad(lambda p: gp.negative_elbo(eqx.combine(p, static), codes, labels, mask,
                                                                     engine_config)))

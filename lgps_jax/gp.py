@@ -218,20 +218,19 @@ def random_order(mask, key) -> jax.Array:
     return jnp.argsort(jnp.where(mask, priority, 2.0))
 
 
-def _fill_slots(codes, mask, key, num_slots: int) -> tuple[jax.Array, jax.Array]:
-    """``num_slots`` inputs ``(M, D)`` from the masked-in rows of ``codes (N, D)``, in a random
-    order (:func:`random_order`), the slots left over parked far away (:func:`parked_slots`); and
-    which slots hold a row."""
+def _fill_slots(codes, mask, order, num_slots: int) -> tuple[jax.Array, jax.Array]:
+    """``num_slots`` inputs ``(M, D)`` from the masked-in rows of ``codes (N, D)``, taken in
+    ``order (N,)`` (:func:`random_order` of ``mask``), the slots left over parked far away
+    (:func:`parked_slots`); and which slots hold a row."""
     n, d = codes.shape
-    order = random_order(mask, key)
     slots = order[:num_slots] if n >= num_slots else jnp.concatenate([order, jnp.full((num_slots - n,), -1)])
     used = (slots >= 0) & mask[jnp.clip(slots, 0)]
     return jnp.where(used[:, None], codes[jnp.clip(slots, 0)], parked_slots(num_slots, d, codes.dtype)), used
 
 
-def _initial_family(codes, labels_mask, key, config: GPConfig):
-    # Valid labels first, in a random order; the first M become the inducing inputs.
-    z, used = _fill_slots(codes, labels_mask, key, config.num_inducing)
+def _initial_family(codes, labels_mask, order, config: GPConfig):
+    # Valid labels first, in a random order (:func:`random_order`); the first M become the inducing inputs.
+    z, used = _fill_slots(codes, labels_mask, order, config.num_inducing)
 
     prior = gpx.gps.Prior(mean_function=gpx.mean_functions.Zero(), kernel=heuristic_kernel(codes, labels_mask, config),
                           jitter=config.jitter)
@@ -322,14 +321,15 @@ def fit(codes, labels, labels_mask, key, config: GPConfig = GPConfig()) -> Prefe
     if codes.ndim != 2 or labels.shape != codes.shape[:1] or labels_mask.shape != codes.shape[:1]:
         raise ValueError(f"gp.fit: codes {codes.shape}, labels {labels.shape}, labels_mask {labels_mask.shape}; "
                          "expected (N, D), (N,), (N,)")
-    q0, _ = _initial_family(codes, labels_mask, key, config)
+    # One random order of the labels: its first M are the inducing inputs, its windows the minibatches.
+    order = random_order(labels_mask, key)
+    q0, _ = _initial_family(codes, labels_mask, order, config)
     params, static = eqx.partition(q0, eqx.is_inexact_array)
     optimizer = optax.adam(config.learning_rate)
     # Inducing inputs move only when there are more labels than inducing points; otherwise they
     # *are* the labels (exact GP). Decided on the labels' count, not on the padded length.
     learn_inducing = labels_mask.sum() > config.num_inducing
     batched = config.batch_size is not None and config.batch_size < codes.shape[0]
-    order = random_order(labels_mask, key)
 
     def loss(p, i):
         if not batched:
@@ -388,7 +388,8 @@ def fit_opening(codes, openings, positive_mask, kernel, config: GPConfig = GPCon
     log_mean = jnp.where(count > 0, jnp.sum(m * log_openings) / jnp.maximum(count, 1.0),
                          jnp.log(config.default_opening))
 
-    z, used = _fill_slots(codes, positive_mask, jax.random.key(0), config.num_inducing)
+    order = random_order(positive_mask, jax.random.key(0))
+    z, used = _fill_slots(codes, positive_mask, order, config.num_inducing)
 
     # log opening(x) = log_mean + c(x, Z) (nu C_zz + C_zx C_xz)^-1 C_zx r with correlations c = k / variance,
     # noise ratio nu and residuals r; through C_zz = L L^T, A = L^-1 C_zx and B = I + A A^T / nu

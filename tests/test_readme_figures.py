@@ -702,7 +702,7 @@ def test_the_minibatch_runs_are_quoted():
 
     results, readme = FLAT["experiments/RESULTS.md"], FLAT["README.md"]
     committed = json.loads((RESULTS / "cornell_sweep.json").read_text())
-    cpu = {b: run(f"cpu/b{b}" + ("" if b == 512 else "_s100")) for b in (512, 1024, 2048)}
+    cpu = {b: run(f"cpu/b{b}_s100") for b in (512, 1024, 2048)}
     for b, (scores, timing, meta) in cpu.items():
         assert meta["gp_config"]["batch_size"] == b and meta["machine"]["backend"] == "cpu"
         # Budgets of at most B codes are exact: they choose as the committed run does.
@@ -712,7 +712,7 @@ def test_the_minibatch_runs_are_quoted():
             f"{committed['_meta']['timings']['LGPS']['sweep_seconds']:.1f} s") in results
     shown = [" / ".join(f"{s[k]['mean']:.1f}" for k in ("160", "320", "all")) for s, _, _ in cpu.values()]
     assert f"They score {shown[0]} %, {shown[1]} % and {shown[2]} % at 160 / 320 / all labels" in results
-    counts = [paired(f"cpu/paired_b{b}" + ("" if b == 512 else "_s100")) for b in (512, 1024, 2048)]
+    counts = [paired(f"cpu/paired_b{b}_s100") for b in (512, 1024, 2048)]
     assert (f"they gain {counts[0]['gained']} choices and lose {counts[0]['lost']} (p = {counts[0]['sign_test_p']:.3f}), "
             f"{counts[1]['gained']} / {counts[1]['lost']} (p = {counts[1]['sign_test_p']:.2f})") in results
     (exact, exact_t, _), (batched, batched_t, _) = run("cpu/back_to_back_exact"), run("cpu/back_to_back_b512")
