@@ -44,7 +44,7 @@ from lgps_jax.encoding import encode_problem
 from lgps_jax.label_jitter import LabelJitter
 from lgps_jax.select import DEFAULT_VAE
 from lgps_jax.stall import restart_on_cpu_stall
-from lgps_jax.sweep import ALL, lgps_method, run_sweep
+from lgps_jax.sweep import ALL, add_size_groups_argument, lgps_method, run_sweep
 
 # Per dataset kind: candidate cache, offline budget step, output name.
 DEFAULTS = {"cornell": ("cornell_candidates.npz", 20, "online"), "sim": ("sim_candidates.npz", 4, "online_sim")}
@@ -127,6 +127,7 @@ def main(argv=None) -> dict:
     ap.add_argument("--stream-selection", choices=gp.SELECTION_RULES, default=online.OnlineConfig.stream_selection,
                     help="rule for the grasp executed on a stream scene (test scores use --selection)")
     ap.add_argument("--seed", type=int, default=0)
+    add_size_groups_argument(ap)  # of the offline curve's sweep
     ap.add_argument("--out", default=str(REPO / "experiments" / "results"))
     ap.add_argument("--tag", default=None, help="output name (default: online on Cornell, online_sim on sim)")
     ap.add_argument("--replot", default=None, metavar="JSON",
@@ -166,7 +167,7 @@ def main(argv=None) -> dict:
     results, timings = {}, {"encode_seconds": t_encode}
     gp_config = gp.GPConfig(steps=args.gp_steps, selection=args.selection)
     t = time.perf_counter()
-    offline = run_sweep(lgps_method(gp_config), problem, args.seed)
+    offline = run_sweep(lgps_method(gp_config), problem, args.seed, args.size_groups)
     timings["offline_seconds"] = time.perf_counter() - t
     print(f"offline sweep: {problem.label_index.shape[0]} budgets x {args.replicates} replicates in "
           f"{timings['offline_seconds']:.0f} s", flush=True)
@@ -214,7 +215,7 @@ def main(argv=None) -> dict:
             "budgets": budgets, "gp_config": dataclasses.asdict(gp_config), "refit_steps": args.refit_steps,
             "expert_positive": args.expert_positive, "stream_selection": args.stream_selection,
             "online_hyperparameters": args.online_hyperparameters,
-            "seed": args.seed,
+            "seed": args.seed, "size_groups": args.size_groups,
             "stream_length": length, "target_80": target}
     payload = {**results, "_meta": meta}
     (out / f"{tag}.json").write_text(json.dumps(payload, indent=1))

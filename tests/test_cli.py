@@ -348,7 +348,7 @@ def test_sweep_runs_the_experiment_script(tmp_path, capsys, monkeypatch):
     problem = tmp_path / "p.npz"
     _tiny_problem_file(problem)
     code, out, err = run(["sweep", "--", "--problem", problem, "--out", tmp_path, "--tag", "t", "--gp-steps", 20,
-                          "--inducing", 8, "--loop", "none", "--replicates", 2], capsys)
+                          "--inducing", 8, "--loop", "none", "--replicates", 2, "--size-groups", 1], capsys)
     assert code == 0, err
     summary = json.loads(out.strip().splitlines()[-1])
     assert set(summary) == {"LGPS", "Ours-LR", "random"} and set(summary["LGPS"]) == {"0", "4", "all"}

@@ -221,13 +221,14 @@ def test_online_experiment_on_a_simulated_dataset(sim_root, tmp_path, capsys):
 
     out = tmp_path / "results"
     experiment.main(["--root", str(sim_root), "--tiny", "--replicates", "2", "--gp-steps", "20", "--refit-steps", "5",
-                     "--candidates", str(tmp_path / "candidates.npz"), "--out", str(out)])
+                     "--size-groups", "1", "--candidates", str(tmp_path / "candidates.npz"), "--out", str(out)])
     # The kind is read from the files: the sim names, so Cornell's online.json is never overwritten.
     assert sorted(p.name for p in out.iterdir()) == ["online_sim.json", "online_sim.png"]
     saved = json.loads((out / "online_sim.json").read_text())
     assert set(saved) == {*MODES, "_meta"}
     meta = saved["_meta"]
     assert (meta["dataset"], meta["n_scenes"], meta["budget_step"], meta["stream_length"]) == ("sim", 6, 4, 3)
+    assert meta["size_groups"] == 1  # the offline curve's fits, padded to one size
     # Every 2 labels up to 20 (where the 80% level is crossed), then the step of 4.
     assert meta["budgets"][:6] == [0, 2, 4, 6, 8, 10] and meta["budgets"][-1] == ALL
     assert (meta["online_hyperparameters"], meta["expert_positive"], meta["stream_selection"]) == (

@@ -18,9 +18,9 @@ from lgps_jax.data.errors import DataError
 from lgps_jax.label_jitter import LabelJitter, jitter_grasps
 from lgps_jax.metrics import rectangle_match
 from lgps_jax.online import OnlineConfig
-from lgps_jax.sweep import (ALL, SweepResult, build_problem, candidate_correct, group_by_size, lgps_method,
-                            load_problem, logreg_method, problem_scene_ids, random_method, run_loop, run_scores,
-                            run_sweep, save_problem, with_label_copies)
+from lgps_jax.sweep import (ALL, SIZE_GROUPS, SweepResult, build_problem, candidate_correct, group_by_size,
+                            lgps_method, load_problem, logreg_method, problem_scene_ids, random_method, run_loop,
+                            run_scores, run_sweep, save_problem, with_label_copies)
 
 CONFIG = gp.GPConfig(num_inducing=16, steps=40)
 
@@ -74,11 +74,15 @@ def test_a_sweep_of_budget_zero_alone_has_no_labels_and_the_same_splits(problem,
     np.testing.assert_array_equal(zero.test_scenes, p.test_scenes)
 
 
-@pytest.mark.parametrize("make", [lambda: lgps_method(CONFIG), lambda: logreg_method(gp_config=CONFIG), lambda: random_method(CONFIG)])
-def test_vmapped_sweep_equals_python_loop(problem, make):
+# LGPS in the default size groups; the other methods, whose fits go through the same grouping code,
+# in one group, so each side compiles one fit instead of four (compiling is most of this test's time).
+@pytest.mark.parametrize("make, size_groups", [(lambda: lgps_method(CONFIG), SIZE_GROUPS),
+                                               (lambda: logreg_method(gp_config=CONFIG), 1),
+                                               (lambda: random_method(CONFIG), 1)], ids=["LGPS", "Ours-LR", "random"])
+def test_vmapped_sweep_equals_python_loop(problem, make, size_groups):
     _, p = problem
     method = make()
-    swept, looped = run_sweep(method, p, seed=3), run_loop(method, p, seed=3)
+    swept, looped = run_sweep(method, p, 3, size_groups), run_loop(method, p, 3, size_groups)
     np.testing.assert_array_equal(swept.correct, looped.correct)
     # Batched and single matrix products sum in other orders: after 100 Adam steps the openings
     # (pixels) agree to float32 noise, ~1e-3 relative.
