@@ -8,10 +8,14 @@ from pathlib import Path
 # Tests compile hundreds of small programs and run each a few times. At LLVM's level 3 (XLA's
 # default) a program with one threefry draw takes ~3.5 s to compile on a 2-core CI CPU, at level 2
 # 0.25 s; the suite ran in 486 s instead of 701 s. Semantics are the same: encoder codes and VAE updates come
-# out bit-identical, GP scores within 4e-7. Notebook kernels and subprocesses inherit the flag. The
-# library itself keeps XLA's default, under which its committed results were made.
-if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
-    os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} --xla_backend_optimization_level=2".strip()
+# out bit-identical, GP scores within 4e-7. XLA:CPU's older elemental emitters instead of its fusion
+# emitters compile a GP fit in ~2.2 s instead of ~3.3 s (the cold suite 549 s instead of 676-682 s,
+# 2026-12-25), with values within float32 rounding (GP probabilities 1e-6, encoder codes 6e-5 on a
+# random image). Notebook kernels and subprocesses inherit the flags. The library itself keeps XLA's
+# defaults, under which its committed results were made.
+for _flag in ("xla_backend_optimization_level=2", "xla_cpu_use_fusion_emitters=false"):
+    if _flag.split("=")[0] not in os.environ.get("XLA_FLAGS", ""):
+        os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} --{_flag}".strip()
 
 REPO = Path(__file__).resolve().parents[1]
 # The two workers, the notebook kernels and the CLI subprocesses compile many of the same programs
