@@ -688,6 +688,31 @@ def test_the_inducing_points_runs_are_quoted():
     assert f"it gains {paired['gained']} choices and loses {paired['lost']} (p = {paired['sign_test_p']:.2f}" in results
 
 
+
+def test_the_256_inducing_points_runs_are_quoted():
+    """256 inducing points against 128 (paired files) and the means from 110 labels on, as quoted."""
+    folder = RESULTS / "inducing512"
+
+    def many(budget: str) -> bool:
+        return budget == "all" or int(budget) >= 110
+
+    counts = np.zeros(4, int)
+    for seed in (5, 10, 15):
+        per_budget = json.loads((folder / f"paired_m256_s{seed}.json").read_text())["methods"]["LGPS"]["per_budget"]
+        counts += [sum(v[k] for b, v in per_budget.items() if sel(b)) for sel in (many, lambda b: not many(b))
+                   for k in ("gained", "lost")]
+    means = {}
+    for seed in (0, 5, 10, 15):
+        run = json.loads((folder / f"s{seed}_m256_sweep.json").read_text())
+        assert _card(run["_meta"]) == "H200" and run["_meta"]["gp_config"]["num_inducing"] == 256
+        means[seed] = np.mean([v["mean"] for b, v in run["LGPS"].items() if many(b)]), run["LGPS"]["340"]["mean"]
+    gained, lost, few_gained, few_lost = counts
+    results = FLAT["experiments/RESULTS.md"]
+    assert (f"they gain {gained} choices and lose {lost} against 128 (p = {sign_test_p(gained, lost):.0e})" in results
+            and f"100 labels {few_gained} / {few_lost} against 128" in results)
+    assert f"they score {' / '.join(f'{means[s][0]:.1f}' for s in (5, 10, 15))} %, against" in results
+    assert f"{means[0][0]:.1f} % against 88.5 %), and @340 score {means[0][1]:.1f} %" in results
+
 def test_the_minibatch_runs_are_quoted():
     """Minibatched ELBO steps against the exact ones: times, ratios, scores and paired counts, as quoted."""
     folder = RESULTS / "minibatch"
