@@ -712,6 +712,13 @@ def test_the_256_inducing_points_runs_are_quoted():
             and f"100 labels {few_gained} / {few_lost} against 128" in results)
     assert f"they score {' / '.join(f'{means[s][0]:.1f}' for s in (5, 10, 15))} %, against" in results
     assert f"{means[0][0]:.1f} % against 88.5 %), and @340 score {means[0][1]:.1f} %" in results
+    # The CPU table sweep at 256 against 128 in the same session, and paired with the committed table.
+    seconds = {m: json.loads((folder / f"table_cpu_{m}_sweep.json").read_text())["_meta"]["timings"]["LGPS"]["sweep_seconds"]
+               for m in ("m256", "m128_rerun")}
+    paired = json.loads((folder / "paired_table_cpu_m256.json").read_text())["methods"]["LGPS"]
+    assert (f"takes {seconds['m256']:.1f} s against {seconds['m128_rerun']:.1f} s at 128 in the same session "
+            f"({seconds['m256'] / seconds['m128_rerun']:.1f}x" in results)
+    assert f"{paired['gained']} choices gained and {paired['lost']} lost (`paired_table_cpu_m256.json`)" in results
 
 def test_the_minibatch_runs_are_quoted():
     """Minibatched ELBO steps against the exact ones: times, ratios, scores and paired counts, as quoted."""
