@@ -719,6 +719,8 @@ def test_the_256_inducing_points_runs_are_quoted():
     assert (f"takes {seconds['m256']:.1f} s against {seconds['m128_rerun']:.1f} s at 128 in the same session "
             f"({seconds['m256'] / seconds['m128_rerun']:.1f}x" in results)
     assert f"{paired['gained']} choices gained and {paired['lost']} lost (`paired_table_cpu_m256.json`)" in results
+    assert (f"`--inducing 256` gained {gained} and lost {lost} there against 128 (H200), and took "
+            f"{seconds['m256'] / seconds['m128_rerun']:.1f}x as long as 128 on the CPU table sweep") in FLAT["README.md"]
 
 def test_the_minibatch_runs_are_quoted():
     """Minibatched ELBO steps against the exact ones: times, ratios, scores and paired counts, as quoted."""
