@@ -646,25 +646,31 @@ def test_the_online_target_read_as_a_score_of_80_percent_is_quoted():
     assert cr > 0.5 >= sr
 
 
+def _many_labels(budget: str) -> bool:
+    """The inducing-point runs' split of the budgets: from 110 labels on (and all)."""
+    return budget == "all" or int(budget) >= 110
+
+
+def _counts_by_labels(per_budget: dict) -> list[int]:
+    """Gained and lost from 110 labels on, then gained and lost up to 100, of a paired file's budgets."""
+    return [sum(v[k] for b, v in per_budget.items() if sel(b))
+            for sel in (_many_labels, lambda b: not _many_labels(b)) for k in ("gained", "lost")]
+
+
 def test_the_inducing_points_runs_are_quoted():
     """512 against 128 inducing points with the implicit negatives: paired counts and means, as quoted."""
     folder = RESULTS / "inducing512"
-
-    def many(budget: str) -> bool:
-        return budget == "all" or int(budget) >= 110
-
     counts, means = {}, {}
     for seed in (0, 5, 10, 15):
         per_budget = json.loads((folder / f"paired_s{seed}.json").read_text())["methods"]["LGPS"]["per_budget"]
-        counts[seed] = [sum(v[k] for b, v in per_budget.items() if sel(b)) for sel in (many, lambda b: not many(b))
-                        for k in ("gained", "lost")]
+        counts[seed] = _counts_by_labels(per_budget)
         assert per_budget["10"]["same_grasp"] == per_budget["10"]["trials"]  # both exact GPs at 10 labels
         for m in (128, 512):
             run = json.loads((folder / f"s{seed}_m{m}_sweep.json").read_text())
             assert _card(run["_meta"]) == "H100" and run["_meta"]["gp_config"]["num_inducing"] == m
             assert run["_meta"]["implicit_negatives"] is not None
             lgps = run["LGPS"]
-            means[seed, m] = (np.mean([v["mean"] for b, v in lgps.items() if many(b)]), lgps["340"]["mean"])
+            means[seed, m] = (np.mean([v["mean"] for b, v in lgps.items() if _many_labels(b)]), lgps["340"]["mean"])
     gained, lost = (sum(counts[s][i] for s in (5, 10, 15)) for i in (0, 1))
     few_gained, few_lost = (sum(counts[s][i] for s in (5, 10, 15)) for i in (2, 3))
     results, readme = FLAT["experiments/RESULTS.md"], FLAT["README.md"]
@@ -688,24 +694,18 @@ def test_the_inducing_points_runs_are_quoted():
     assert f"it gains {paired['gained']} choices and loses {paired['lost']} (p = {paired['sign_test_p']:.2f}" in results
 
 
-
 def test_the_256_inducing_points_runs_are_quoted():
     """256 inducing points against 128 (paired files) and the means from 110 labels on, as quoted."""
     folder = RESULTS / "inducing512"
-
-    def many(budget: str) -> bool:
-        return budget == "all" or int(budget) >= 110
-
     counts = np.zeros(4, int)
     for seed in (5, 10, 15):
-        per_budget = json.loads((folder / f"paired_m256_s{seed}.json").read_text())["methods"]["LGPS"]["per_budget"]
-        counts += [sum(v[k] for b, v in per_budget.items() if sel(b)) for sel in (many, lambda b: not many(b))
-                   for k in ("gained", "lost")]
+        counts += _counts_by_labels(json.loads((folder / f"paired_m256_s{seed}.json").read_text())["methods"]["LGPS"]
+                                    ["per_budget"])
     means = {}
     for seed in (0, 5, 10, 15):
         run = json.loads((folder / f"s{seed}_m256_sweep.json").read_text())
         assert _card(run["_meta"]) == "H200" and run["_meta"]["gp_config"]["num_inducing"] == 256
-        means[seed] = np.mean([v["mean"] for b, v in run["LGPS"].items() if many(b)]), run["LGPS"]["340"]["mean"]
+        means[seed] = np.mean([v["mean"] for b, v in run["LGPS"].items() if _many_labels(b)]), run["LGPS"]["340"]["mean"]
     gained, lost, few_gained, few_lost = counts
     results = FLAT["experiments/RESULTS.md"]
     assert (f"they gain {gained} choices and lose {lost} against 128 (p = {sign_test_p(gained, lost):.0e})" in results
@@ -715,12 +715,14 @@ def test_the_256_inducing_points_runs_are_quoted():
     # The CPU table sweep at 256 against 128 in the same session, and paired with the committed table.
     seconds = {m: json.loads((folder / f"table_cpu_{m}_sweep.json").read_text())["_meta"]["timings"]["LGPS"]["sweep_seconds"]
                for m in ("m256", "m128_rerun")}
+    ratio = seconds["m256"] / seconds["m128_rerun"]
     paired = json.loads((folder / "paired_table_cpu_m256.json").read_text())["methods"]["LGPS"]
     assert (f"takes {seconds['m256']:.1f} s against {seconds['m128_rerun']:.1f} s at 128 in the same session "
-            f"({seconds['m256'] / seconds['m128_rerun']:.1f}x" in results)
+            f"({ratio:.1f}x" in results)
     assert f"{paired['gained']} choices gained and {paired['lost']} lost (`paired_table_cpu_m256.json`)" in results
     assert (f"`--inducing 256` gained {gained} and lost {lost} there against 128 (H200), and took "
-            f"{seconds['m256'] / seconds['m128_rerun']:.1f}x as long as 128 on the CPU table sweep") in FLAT["README.md"]
+            f"{ratio:.1f}x as long as 128 on the CPU table sweep") in FLAT["README.md"]
+
 
 def test_the_minibatch_runs_are_quoted():
     """Minibatched ELBO steps against the exact ones: times, ratios, scores and paired counts, as quoted."""
