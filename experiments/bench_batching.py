@@ -126,10 +126,12 @@ def main(argv=None) -> dict:
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--elbo-predictive", choices=field_choices(gp.GPConfig, "elbo_predictive"),
                         default=gp.GPConfig.elbo_predictive, help="GPConfig.elbo_predictive of every fit")
+    # 128, not the GP default of 256: the M of the committed figures (experiments/RESULTS.md).
+    parser.add_argument("--inducing", type=int, default=128, help="inducing points M of every fit")
     parser.add_argument("--out", default="experiments/results")
     args = parser.parse_args(argv)
     out = output_folder(args.out)
-    config = gp.GPConfig(elbo_predictive=args.elbo_predictive)
+    config = gp.GPConfig(elbo_predictive=args.elbo_predictive, num_inducing=args.inducing)
     results = {**bench(args.batch, args.codes, args.inner, args.repeats, config), "batch": args.batch,
                "codes": args.codes, "inner": args.inner, "repeats": args.repeats,
                "gp_config": {"num_inducing": config.num_inducing, "steps": config.steps, "kernel": config.kernel,

@@ -57,10 +57,12 @@ def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", default="40,160,583")
     parser.add_argument("--repeats", type=int, default=5)
+    # 128, not the GP default of 256: the M of the committed figures (experiments/RESULTS.md).
+    parser.add_argument("--inducing", type=int, default=128, help="inducing points M of every fit")
     parser.add_argument("--out", default="experiments/results")
     args = parser.parse_args(argv)
     out = output_folder(args.out)
-    config = gp.GPConfig()
+    config = gp.GPConfig(num_inducing=args.inducing)
     sizes = [int(s) for s in args.sizes.split(",")]
     results = {"sizes": {str(n): bench_size(n, config, args.repeats) for n in sizes},
                "gp_config": {"num_inducing": config.num_inducing, "steps": config.steps, "kernel": config.kernel},

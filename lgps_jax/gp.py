@@ -95,7 +95,11 @@ class GPConfig:
         vmapped and 1.5x looped on the 2-core CPU, and 1.9x faster vmapped on an H100,
         ``experiments/RESULTS.md``, label-budget sweep).
         Every committed result uses ``"gpjax"``; scoring candidates (:func:`predict`) always does.
-      num_inducing: M; budgets up to M are exact (inducing = training points).
+      num_inducing: M; budgets up to M codes are exact (inducing = training points). 256: on the
+        Cornell every-budget sweeps of split seeds 5, 10 and 15 (15 replicates, not the README's),
+        from 110 labels on, 256 points gained 558 choices and lost 307 against 128 (512: 782 / 378)
+        at 1.5-2.2x the CPU time of 128 (512: 3.7x); on the README's splits 169 / 119
+        (``experiments/results/inducing512/``, ``experiments/RESULTS.md``).
       batch_size: codes per ELBO step. ``None``: every code, the exact ELBO. ``B``: with more than
         ``B`` labeled codes each step sums the data term over ``B`` of them, scaled to all (Hensman
         et al. 2015's stochastic estimate, unbiased), taking consecutive windows of one random order
@@ -126,7 +130,7 @@ class GPConfig:
     hyperparameters: Literal["shared", "ard", "fixed"] = "shared"
     kernel_engine: Literal["matmul", "pairwise"] = "matmul"
     elbo_predictive: Literal["gpjax", "quadratic"] = "gpjax"
-    num_inducing: int = 128
+    num_inducing: int = 256
     batch_size: int | None = None
     steps: int = 100
     learning_rate: float = 0.05
@@ -429,8 +433,8 @@ def selection_key(prob: jax.Array, mean: jax.Array, variance: jax.Array, positiv
     Without a positive label (or any label) every code gets the same key, so the choice is
     uniformly random. Such a model can say only what to avoid: the bound is then surest of the
     candidates most like the negatives, and the highest probability falls on outliers of the code
-    space. Fitted on 1-16 negative Cornell labels alone, the bound chose right on 16-23 % of the test
-    scenes and the probability on 26-32 %, where a random candidate is right on 36 %
+    space. Fitted on 1-16 negative Cornell labels alone, the bound chose right on 16-25 % of the test
+    scenes and the probability on 26-30 %, where a random candidate is right on 36 %
     (``experiments/results/negatives_only.json``).
     """
     key = prob if config.selection == "probability" else mean - config.lcb_sd * jnp.sqrt(variance)

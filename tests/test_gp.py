@@ -363,12 +363,12 @@ def test_opening_regressor_is_exact_up_to_m_positives_and_scales_past_them():
     exact = exact_regression(xp, yp)
     assert reg.codes.shape == (64, 4) and int((reg.weights != 0).sum()) == len(xp)
     np.testing.assert_allclose(gp.predict_opening(reg, x), jnp.exp(exact), atol=0.2)  # K_zz's jitter, nothing else
-    # 20,000 positives through 128 regressors: finite, and it follows a smooth opening function.
+    # 20,000 positives through the default M regressors: finite, and it follows a smooth opening function.
     big = jnp.asarray(rng.normal(size=(20_000, 32)), jnp.float32)
     target = 40.0 + 5.0 * big[:, 0]
     reg = gp.fit_opening(big, target, jnp.ones(20_000, bool),
                          heuristic(big[:500], jnp.ones(500, bool), config=gp.GPConfig()), gp.GPConfig())
-    assert reg.codes.shape == (128, 32) and bool(jnp.all(jnp.isfinite(reg.weights)))
+    assert reg.codes.shape == (gp.GPConfig.num_inducing, 32) and bool(jnp.all(jnp.isfinite(reg.weights)))
     assert np.corrcoef(np.asarray(gp.predict_opening(reg, big[:1000])), np.asarray(target[:1000]))[0, 1] > 0.95
 
 

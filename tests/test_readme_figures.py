@@ -9,7 +9,6 @@ here. Rows for variants kept in other files (e.g. "LGPS, labels alone") are not 
 from __future__ import annotations
 
 import json
-import math
 import re
 from pathlib import Path
 
@@ -80,9 +79,12 @@ def test_cornell_tables_match_the_committed_sweeps(document):
     summaries = [json.loads((RESULTS / f).read_text()) for f in ("cornell_sweep.json", "baselines_sweep.json")]
     former = json.loads((RESULTS / "implicit_negatives" / "former_default_table_sweep.json").read_text())
     summaries.append({"LGPS without implicit negatives": former["LGPS"]})
-    # LGPS, Ours-LR and random in both tables; the former default's row in the first; Ours-CNN,
+    m128 = json.loads((RESULTS / "m128" / "cornell_sweep.json").read_text())
+    assert m128["_meta"]["gp_config"]["num_inducing"] == 128
+    summaries.append({"LGPS at 128 inducing points (the default before 2026-12-25)": m128["LGPS"]})
+    # LGPS, Ours-LR and random in both tables; the two former defaults' rows in the first; Ours-CNN,
     # GG-CNN and GR-ConvNet in the second.
-    assert _check(tables, summaries, _cell) == (3 + 1 + 6) * 8
+    assert _check(tables, summaries, _cell) == (3 + 2 + 6) * 8
 
 
 @pytest.mark.parametrize("document", DOCUMENTS)
@@ -569,8 +571,9 @@ def test_the_size_groups_gpu_speed_is_quoted():
 
 
 def test_the_size_groups_speed_and_choices_are_quoted():
-    cpu = json.loads((RESULTS / "cornell_sweep.json").read_text())["_meta"]["timings"]["LGPS"]
-    full = json.loads((RESULTS / "cornell_full_sweep.json").read_text())["_meta"]["timings"]["LGPS"]
+    # Measured at the default of the time, 128 inducing points, as the one-size runs were.
+    cpu = json.loads((RESULTS / "m128" / "cornell_sweep.json").read_text())["_meta"]["timings"]["LGPS"]
+    full = json.loads((RESULTS / "m128" / "cornell_full_sweep.json").read_text())["_meta"]["timings"]["LGPS"]
     one = {name: json.loads((RESULTS / "size_groups" / f"one_size_{name}_sweep.json").read_text())["_meta"]["timings"]
            for name in ("table", "every_budget")}
     readme = FLAT["README.md"]
@@ -613,13 +616,18 @@ def test_the_every_budget_h100_runs_of_the_default_are_quoted():
     for name, run in runs.items():
         assert _card(run["_meta"]) == "H100" and (run["_meta"]["implicit_negatives"] is None) == (name == "without")
     h100 = runs["default"]["LGPS"]["340"]["mean"]
-    cpu = json.loads((RESULTS / "cornell_full_sweep.json").read_text())["LGPS"]["340"]["mean"]
+    at340 = {m: json.loads((RESULTS / folder / "cornell_full_sweep.json").read_text())["LGPS"]["340"]["mean"]
+             for m, folder in ((256, "."), (128, "m128"))}
+    h200 = json.loads((RESULTS / "inducing512" / "s0_m256_sweep.json").read_text())["LGPS"]["340"]["mean"]
     # The H100 ran the fits padded to one size, as the CPU did before size groups: one choice apart.
     one_size = json.loads((RESULTS / "size_groups" / "one_size_every_budget_sweep.json").read_text())
     assert h100 == pytest.approx(one_size["LGPS"]["340"]["mean"] + 100 / 125)
-    short = math.ceil(0.9 * 125) - round(cpu * 125 / 100)
-    assert (f"**missed** by {90 - cpu:.1f} points, {['one choice', 'two choices'][short - 1]} of 125 "
-            f"({h100:.1f} % on an H100) |") in README
+    assert at340[256] >= 90 and f"| {at340[256]:.1f} %, " in README
+    assert (f">= 90 %: met ({at340[128]:.1f} % with the 128 inducing points of the default before 2026-12-25) |"
+            ) in README
+    assert (f"the every-budget sweep scores {at340[256]:.1f} % @340 on the CPU ({h200:.1f} % on an H200, "
+            f"`inducing512/s0_m256_sweep.json`); with the former 128, {at340[128]:.1f} % on the CPU and "
+            f"{h100:.1f} % on an H100") in FLAT["README.md"]
     t = {name: run["_meta"]["timings"] for name, run in runs.items()}
     assert (f"with the implicit negatives {t['default']['LGPS']['speedup']:.1f}x and "
             f"{t['default']['LGPS-quadratic']['speedup']:.1f}x (`gpu/every_budget_h100_default_sweep.json`)") in FLAT["README.md"]
@@ -684,7 +692,7 @@ def test_the_inducing_points_runs_are_quoted():
     assert (f"they score {m512:.1f} % against {m128:.1f} % from 110 labels on, but {at340_512:.1f} % against "
             f"{at340_128:.1f} % at 340 labels") in readme
     cpu = json.loads((folder / "table_cpu_m512_sweep.json").read_text())
-    committed = json.loads((RESULTS / "cornell_sweep.json").read_text())
+    committed = json.loads((RESULTS / "m128" / "cornell_sweep.json").read_text())  # the 128-point default of the time
     seconds = (cpu["_meta"]["timings"]["LGPS"]["sweep_seconds"], committed["_meta"]["timings"]["LGPS"]["sweep_seconds"])
     assert cpu["_meta"]["gp_config"]["num_inducing"] == 512 and cpu["_meta"]["machine"]["backend"] == "cpu"
     assert f"takes {seconds[0]:.1f} s against {seconds[1]:.1f} s at 128 ({seconds[0] / seconds[1]:.1f}x)" in results
@@ -720,6 +728,16 @@ def test_the_256_inducing_points_runs_are_quoted():
     assert (f"takes {seconds['m256']:.1f} s against {seconds['m128_rerun']:.1f} s at 128 in the same session "
             f"({ratio:.1f}x" in results)
     assert f"{paired['gained']} choices gained and {paired['lost']} lost (`paired_table_cpu_m256.json`)" in results
+    assert f"256 points tie with it (LGPS {paired['gained']} choices gained, {paired['lost']} lost)" in FLAT["README.md"]
+    # The default's every-budget run against 128 points, from the same saved problem.
+    every = json.loads((folder / "paired_every_budget_cpu_m256.json").read_text())["methods"]
+    e_gained, e_lost, e_few_gained, e_few_lost = _counts_by_labels(every["LGPS"]["per_budget"])
+    lgps = every["LGPS"]
+    assert (f"paired, 256 points gain {lgps['gained']} choices and lose {lgps['lost']} "
+            f"(p = {sign_test_p(lgps['gained'], lgps['lost']):.3f};") in FLAT["README.md"]
+    assert (f"{lgps['gained']} choices gained and {lgps['lost']} lost (p = {sign_test_p(lgps['gained'], lgps['lost']):.3f}), "
+            f"{e_gained} / {e_lost} from 110 labels on and {e_few_gained} / {e_few_lost} up to 100; Ours-LR "
+            f"{every['Ours-LR']['gained']} / {every['Ours-LR']['lost']}") in results
     assert (f"`--inducing 256` gained {gained} and lost {lost} there against 128 (H200), and took "
             f"{ratio:.1f}x as long as 128 on the CPU table sweep") in FLAT["README.md"]
 
@@ -737,7 +755,7 @@ def test_the_minibatch_runs_are_quoted():
         return json.loads((folder / f"{name}.json").read_text())["methods"]["LGPS"]
 
     results, readme = FLAT["experiments/RESULTS.md"], FLAT["README.md"]
-    committed = json.loads((RESULTS / "cornell_sweep.json").read_text())
+    committed = json.loads((RESULTS / "m128" / "cornell_sweep.json").read_text())  # the 128-point default of the time
     cpu = {b: run(f"cpu/b{b}_s100") for b in (512, 1024, 2048)}
     for b, (scores, timing, meta) in cpu.items():
         assert meta["gp_config"]["batch_size"] == b and meta["machine"]["backend"] == "cpu"
