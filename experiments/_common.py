@@ -213,6 +213,12 @@ def sign_test_p(gained: int, lost: int) -> float:
     return float(binomtest(gained, gained + lost, 0.5).pvalue) if gained + lost else 1.0
 
 
+def add_bench_inducing_argument(parser) -> None:
+    """``--inducing M`` of a GP micro-benchmark: 128 by default, not the GP's default (256 since
+    2026-12-25), because 128 is the M of the benchmarks' committed figures (experiments/RESULTS.md)."""
+    parser.add_argument("--inducing", type=int, default=128, help="inducing points M of every fit (default 128)")
+
+
 def first_and_median_seconds(fn, repeats: int) -> tuple[float, float]:
     """Seconds of ``fn()``'s first call (compilation included) and the median of ``repeats`` more,
     each waited for with ``jax.block_until_ready``."""

@@ -35,7 +35,8 @@ import jax.scipy as jsp
 import matplotlib
 import numpy as np
 
-from experiments._common import bad_input_exits, first_and_median_seconds, machine_info, output_folder
+from experiments._common import (add_bench_inducing_argument, bad_input_exits, first_and_median_seconds,
+                                 machine_info, output_folder)
 from lgps_jax import gp
 from lgps_jax.choices import field_choices
 
@@ -126,8 +127,7 @@ def main(argv=None) -> dict:
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--elbo-predictive", choices=field_choices(gp.GPConfig, "elbo_predictive"),
                         default=gp.GPConfig.elbo_predictive, help="GPConfig.elbo_predictive of every fit")
-    # 128, not the GP default of 256: the M of the committed figures (experiments/RESULTS.md).
-    parser.add_argument("--inducing", type=int, default=128, help="inducing points M of every fit")
+    add_bench_inducing_argument(parser)
     parser.add_argument("--out", default="experiments/results")
     args = parser.parse_args(argv)
     out = output_folder(args.out)

@@ -23,7 +23,8 @@ import jax.numpy as jnp
 import matplotlib
 import numpy as np
 
-from experiments._common import bad_input_exits, first_and_median_seconds, machine_info, output_folder
+from experiments._common import (add_bench_inducing_argument, bad_input_exits, first_and_median_seconds,
+                                 machine_info, output_folder)
 from lgps_jax import gp
 
 matplotlib.use("Agg")
@@ -57,8 +58,7 @@ def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", default="40,160,583")
     parser.add_argument("--repeats", type=int, default=5)
-    # 128, not the GP default of 256: the M of the committed figures (experiments/RESULTS.md).
-    parser.add_argument("--inducing", type=int, default=128, help="inducing points M of every fit")
+    add_bench_inducing_argument(parser)
     parser.add_argument("--out", default="experiments/results")
     args = parser.parse_args(argv)
     out = output_folder(args.out)

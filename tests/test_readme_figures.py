@@ -731,11 +731,11 @@ def test_the_256_inducing_points_runs_are_quoted():
     assert f"256 points tie with it (LGPS {paired['gained']} choices gained, {paired['lost']} lost)" in FLAT["README.md"]
     # The default's every-budget run against 128 points, from the same saved problem.
     every = json.loads((folder / "paired_every_budget_cpu_m256.json").read_text())["methods"]
-    e_gained, e_lost, e_few_gained, e_few_lost = _counts_by_labels(every["LGPS"]["per_budget"])
     lgps = every["LGPS"]
-    assert (f"paired, 256 points gain {lgps['gained']} choices and lose {lgps['lost']} "
-            f"(p = {sign_test_p(lgps['gained'], lgps['lost']):.3f};") in FLAT["README.md"]
-    assert (f"{lgps['gained']} choices gained and {lgps['lost']} lost (p = {sign_test_p(lgps['gained'], lgps['lost']):.3f}), "
+    e_gained, e_lost, e_few_gained, e_few_lost = _counts_by_labels(lgps["per_budget"])
+    p = sign_test_p(lgps["gained"], lgps["lost"])
+    assert f"paired, 256 points gain {lgps['gained']} choices and lose {lgps['lost']} (p = {p:.3f};" in FLAT["README.md"]
+    assert (f"{lgps['gained']} choices gained and {lgps['lost']} lost (p = {p:.3f}), "
             f"{e_gained} / {e_lost} from 110 labels on and {e_few_gained} / {e_few_lost} up to 100; Ours-LR "
             f"{every['Ours-LR']['gained']} / {every['Ours-LR']['lost']}") in results
     assert (f"`--inducing 256` gained {gained} and lost {lost} there against 128 (H200), and took "
