@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import gzip
 import json
+import os
 import platform
 import sys
 import time
@@ -259,10 +260,12 @@ def machine_info() -> dict:
         "platform": platform.platform(),
         "python": platform.python_version(),
         "processor": platform.processor() or platform.machine(),
-        "cpu_count": __import__("os").cpu_count(),
+        "cpu_count": os.cpu_count(),
         "backend": jax.default_backend(),
         "devices": [d.device_kind for d in devices],
         "versions": versions,
+        # Settings that move a run's speed or its float rounding (experiments/RESULTS.md, Notes).
+        "environment": {name: os.environ.get(name) for name in ("XLA_FLAGS", "OPENBLAS_NUM_THREADS")},
     }
 
 
