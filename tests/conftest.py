@@ -17,6 +17,14 @@ for _flag in ("xla_backend_optimization_level=2", "xla_cpu_use_fusion_emitters=f
     if _flag.split("=")[0] not in os.environ.get("XLA_FLAGS", ""):
         os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} --{_flag}".strip()
 
+# jax's CPU Cholesky factors and triangular solves call scipy's OpenBLAS, whose own threads spin
+# beside XLA's on the same cores: with one OpenBLAS thread the Cornell table sweep ran 1.1-1.3x
+# faster on the 2-core CPU, choosing the same grasp in 954 of its 1,000 LGPS choices (float
+# rounding; experiments/results/openblas/), and a clean clone's suite took 381 s instead of 437 s.
+# The library keeps OpenBLAS's default, under which its committed results were made. It must be
+# set before scipy.linalg loads (jax loads it at its first LAPACK call).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 REPO = Path(__file__).resolve().parents[1]
 # The two workers, the notebook kernels and the CLI subprocesses compile many of the same programs
 # (the committed encoder, GP fits of the same shapes): a compilation cache on disk that they share

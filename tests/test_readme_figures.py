@@ -949,3 +949,30 @@ def test_the_readme_summary_of_the_sweep_quotes_the_committed_runs():
     assert f"makes a 583-label fit {engine:.1f}x faster than gpjax's pair-by-pair kernel" in readme
     sim = _load("sim_sweep.json")["_meta"]["timings"]["LGPS"]
     assert f"in one call of {sim['sweep_first_call_seconds']:.0f} s on the 2-core CPU" in readme
+
+
+def test_the_openblas_comparison_is_quoted():
+    """One OpenBLAS thread against the default: timings, the environment each run recorded, choices."""
+    folder = RESULTS / "openblas"
+    runs = {name: json.loads((folder / f"{name}_table_sweep.json").read_text())["_meta"]
+            for name in ("default", "one_thread", "pair1/default", "pair1/one_thread")}
+    assert {n: m["machine"].get("environment", {}).get("OPENBLAS_NUM_THREADS") for n, m in runs.items()} == {
+        "default": None, "one_thread": "1", "pair1/default": None, "pair1/one_thread": None}  # pair1: not recorded
+    t = {name: meta["timings"]["LGPS"] for name, meta in runs.items()}
+
+    def times(name):
+        return f"{t[name]['sweep_seconds']:.1f} s and {t[name]['loop_seconds']:.1f} s"
+
+    assert (f"took {t['one_thread']['sweep_seconds']:.1f} s vmapped and {t['one_thread']['loop_seconds']:.1f} s looped, "
+            f"against {times('default')} with OpenBLAS's default") in RECORD
+    assert f"(`openblas/pair1/`), {times('pair1/one_thread')} against {times('pair1/default')}" in RECORD
+    assert (f"({t['one_thread']['speedup']:.2f}x and {t['pair1/one_thread']['speedup']:.2f}x, against "
+            f"{t['default']['speedup']:.2f}x and {t['pair1/default']['speedup']:.2f}x)") in RECORD
+    gains = [t[f"{p}default"][k] / t[f"{p}one_thread"][k] for p in ("", "pair1/") for k in ("sweep_seconds", "loop_seconds")]
+    assert 1.05 < min(gains) and max(gains) < 1.35  # "1.1-1.3x faster on both sides"
+    committed = json.loads((RESULTS / "cornell_sweep.json").read_text())["LGPS"]
+    assert json.loads((folder / "default_table_sweep.json").read_text())["LGPS"] == committed  # reproduces it
+    paired = json.loads((folder / "paired_one_thread.json").read_text())["methods"]["LGPS"]
+    assert (f"the same grasp in {paired['same_grasp']} of the {paired['trials']:,} LGPS choices, {paired['gained']} "
+            f"verdicts gained and {paired['lost']} lost (p = {paired['sign_test_p']:.2f}") in RECORD
+    assert f"({paired['same_grasp']} of {paired['trials']:,} the same grasp)" in FLAT["README.md"]
