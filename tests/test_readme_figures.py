@@ -300,7 +300,7 @@ def _paired(name: str) -> dict:
     return json.loads((FLOAT32 / name).read_text())["methods"]
 
 
-def test_the_readme_quotes_the_full_float32_gpu_runs():
+def test_the_summary_of_the_full_float32_gpu_runs_is_quoted():
     table = _timings(FLOAT32 / "table" / "table_sweep.json")
     g, q = table["LGPS"], table["LGPS-quadratic"]
     every_g, every_q = _every_budget(FLOAT32 / "every_budget")
@@ -913,7 +913,7 @@ def test_the_readme_summaries_of_the_targets_quote_the_committed_runs():
     assert online_20["offline_labels"] == online_20["corrections"]
 
 
-def test_the_readme_summary_of_the_sweep_quotes_the_committed_runs():
+def test_the_readme_summaries_of_the_sweep_quote_the_committed_runs():
     readme = FLAT["README.md"]
     full, m128 = _load("cornell_full_sweep.json"), _load("m128/cornell_full_sweep.json")["LGPS"]
     lgps = full["LGPS"]
