@@ -29,6 +29,11 @@ FLAT = {name: " ".join(text.split()) for name, text in DOCUMENTS.items()}
 RECORD = FLAT["experiments/RESULTS.md"]
 
 
+def _load(path: str) -> dict:
+    """A committed results JSON, by its path under ``experiments/results``."""
+    return json.loads((RESULTS / path).read_text())
+
+
 def _tables(header_start: str, text: str = README) -> list[list[list[str]]]:
     """Every markdown table of ``text`` whose header row starts with ``header_start``, as rows of
     stripped cells (header first, the separator row dropped)."""
@@ -120,17 +125,16 @@ def test_every_checked_method_has_a_row(document):
 def test_the_headline_table_is_the_committed_results():
     (table,) = _tables("| | lgps_jax | reference")
     shown = {row[0]: row[1] for row in table[1:]}
-    load = lambda name: json.loads((RESULTS / name).read_text())  # noqa: E731
-    full, baselines, sim = load("cornell_full_sweep.json"), load("baselines_sweep.json"), load("sim_sweep.json")
-    online = {kind: load(f"{name}.json")["_meta"]["target_80"] for kind, name in (("Cornell", "online"),
+    full, baselines, sim = _load("cornell_full_sweep.json"), _load("baselines_sweep.json"), _load("sim_sweep.json")
+    online = {kind: _load(f"{name}.json")["_meta"]["target_80"] for kind, name in (("Cornell", "online"),
                                                                                   ("simulated", "online_sim"))}
-    ratio = load("cornell_sweep.json")["_meta"]["timings"]["LGPS"]["speedup"]
-    table_run = load("robot_table.json")
-    hammer = [load(name) for name in ("hammer.json", "hammer_seed100.json")]
+    ratio = _load("cornell_sweep.json")["_meta"]["timings"]["LGPS"]["speedup"]
+    table_run = _load("robot_table.json")
+    hammer = [_load(name) for name in ("hammer.json", "hammer_seed100.json")]
     views = hammer[0]["views"]
-    physics = load("gpu/bench_physics_both.json")
-    select_gpu = load("gpu/bench_select_gpu.json")
-    select, select_card = {"CPU": load("bench_select_cpu.json")["stages"], "GPU": select_gpu["stages"]}, _card(select_gpu)
+    physics = _load("gpu/bench_physics_both.json")
+    select_gpu = _load("gpu/bench_select_gpu.json")
+    select, select_card = {"CPU": _load("bench_select_cpu.json")["stages"], "GPU": select_gpu["stages"]}, _card(select_gpu)
     preferred = [p for run in hammer for p in run["lgps"]["preferred"]]
     expected = {
         "Cornell, LGPS, test scenes right @20 labels": f"{full['LGPS']['20']['mean']:.1f} %",
@@ -158,7 +162,7 @@ def test_the_headline_table_is_the_committed_results():
     }
     for row, cell in expected.items():
         assert shown[row] == cell or shown[row].startswith(cell + ","), f"README at a glance, {row}: {shown[row]!r}"
-    former = load("implicit_negatives/former_default_every_budget_sweep.json")["LGPS"]["340"]["mean"]
+    former = _load("implicit_negatives/former_default_every_budget_sweep.json")["LGPS"]["340"]["mean"]
     assert shown["Cornell, LGPS @340 labels"].endswith(f", {former:.1f} % without implicit negatives")
     ratios = ", ".join(f"{t['corrections_ratio']:.2f}" for t in online.values())
     assert f"**missed** ({ratios})" in dict((r[0], r[3]) for r in table[1:])[
@@ -365,6 +369,13 @@ def test_the_mjx_precision_comparison_is_quoted():
 
 
 FRESH = RESULTS / "implicit_negatives" / "fresh_splits"  # split seeds 30-59, with and without them
+FRESH_SEEDS, FRESH_BUDGETS = (30, 35, 40, 45, 50, 55), ("10", "20", "40", "80", "160", "320", "all")
+
+
+def _fresh_means() -> tuple[np.ndarray, np.ndarray]:
+    """LGPS's mean scores ``(groups, budgets)`` on the fresh splits without and with implicit negatives."""
+    return tuple(np.array([[json.loads((FRESH / f"s{s}_n{n}_sweep.json").read_text())["LGPS"][b]["mean"]
+                            for b in FRESH_BUDGETS] for s in FRESH_SEEDS]) for n in (0, 10))
 
 
 def _short_p(p: float) -> str:
@@ -374,9 +385,7 @@ def _short_p(p: float) -> str:
 
 
 def test_the_implicit_negatives_fresh_splits_are_quoted():
-    seeds, budgets = (30, 35, 40, 45, 50, 55), ("10", "20", "40", "80", "160", "320", "all")
-    off, on = (np.array([[json.loads((FRESH / f"s{s}_n{n}_sweep.json").read_text())["LGPS"][b]["mean"] for b in budgets]
-                         for s in seeds]) for n in (0, 10))
+    seeds, budgets, (off, on) = FRESH_SEEDS, FRESH_BUDGETS, _fresh_means()
     paired = [json.loads((FRESH / f"paired_s{s}.json").read_text())["methods"]["LGPS"] for s in seeds]
 
     def counts(keep):
@@ -864,10 +873,6 @@ def test_the_cpu_flop_floor_is_quoted():
     assert run["loop_seconds"] / run["sweep_seconds"] < 3 < run["bound_ratio"]
 
 
-def _load(path: str) -> dict:
-    return json.loads((RESULTS / path).read_text())
-
-
 def test_the_readme_summaries_of_the_targets_quote_the_committed_runs():
     """The README's short account of the targets missed or met narrowly (the record has it in full)."""
     readme = FLAT["README.md"]
@@ -929,10 +934,8 @@ def test_the_readme_summaries_of_the_sweep_quote_the_committed_runs():
     assert (f"paired, 256 points gain {paired['gained']} choices and lose {paired['lost']} "
             f"(p = {sign_test_p(paired['gained'], paired['lost']):.3f})") in readme
 
-    seeds, budgets = (30, 35, 40, 45, 50, 55), ("10", "20", "40", "80", "160", "320", "all")
-    off, on = (np.mean([[json.loads((FRESH / f"s{s}_n{n}_sweep.json").read_text())["LGPS"][b]["mean"] for b in budgets]
-                        for s in seeds]) for n in (0, 10))
-    assert f"LGPS scores {on:.1f} % with them against {off:.1f} % without over budgets 10 ... all" in readme
+    off, on = _fresh_means()
+    assert f"LGPS scores {on.mean():.1f} % with them against {off.mean():.1f} % without over budgets 10 ... all" in readme
 
     cpu = _load("cornell_sweep.json")["_meta"]["timings"]["LGPS"]
     one_size = _load("size_groups/one_size_table_sweep.json")["_meta"]["timings"]["LGPS"]
