@@ -84,10 +84,10 @@ def _check(tables, summaries, cell) -> int:
 def test_cornell_tables_match_the_committed_sweeps(document):
     tables = _tables("| method | 0 | 10 | 20 | 40 | 80 | 160 | 320 | all", DOCUMENTS[document])
     assert len(tables) == 2  # the LGPS sweep and the baselines
-    summaries = [json.loads((RESULTS / f).read_text()) for f in ("cornell_sweep.json", "baselines_sweep.json")]
-    former = json.loads((RESULTS / "implicit_negatives" / "former_default_table_sweep.json").read_text())
+    summaries = [_load(f) for f in ("cornell_sweep.json", "baselines_sweep.json")]
+    former = _load("implicit_negatives/former_default_table_sweep.json")
     summaries.append({"LGPS without implicit negatives": former["LGPS"]})
-    m128 = json.loads((RESULTS / "m128" / "cornell_sweep.json").read_text())
+    m128 = _load("m128/cornell_sweep.json")
     assert m128["_meta"]["gp_config"]["num_inducing"] == 128
     summaries.append({"LGPS at 128 inducing points (the default before 2026-12-25)": m128["LGPS"]})
     # LGPS, Ours-LR and random in both tables; the two former defaults' rows in the first; Ours-CNN,
@@ -99,7 +99,7 @@ def test_cornell_tables_match_the_committed_sweeps(document):
 def test_simulated_set_table_matches_the_committed_sweep(document):
     tables = _tables("| method | 4 labels | 24 labels | 96 labels | all labels", DOCUMENTS[document])
     assert len(tables) == 1
-    summary = json.loads((RESULTS / "sim_sweep.json").read_text())
+    summary = _load("sim_sweep.json")
     checked = _check(tables, [summary], lambda row: f"{_cell(row)} / {row['part_rule_mean']:.1f}")
     assert checked == 5 * 4
 
@@ -192,8 +192,8 @@ SELECTION_ROWS = {"candidate generator (OpenCV, host)": "generate", "`make_image
 
 @pytest.mark.parametrize("document", DOCUMENTS)
 def test_the_selection_table_quotes_both_bench_select_runs(document):
-    runs = {"CPU": json.loads((RESULTS / "bench_select_cpu.json").read_text()),
-            "GPU": json.loads((RESULTS / "gpu" / "bench_select_gpu.json").read_text())}
+    runs = {"CPU": _load("bench_select_cpu.json"),
+            "GPU": _load("gpu/bench_select_gpu.json")}
     card = _card(runs["GPU"])
     (table,) = _tables("| stage | CPU, median (max) per scene", DOCUMENTS[document])
     assert table[0][2] == f"{card}, median (max)"
@@ -225,7 +225,7 @@ def test_the_selection_table_quotes_both_bench_select_runs(document):
 @pytest.mark.parametrize("name", [f"sweep_{vae}_seed{seed}.json" for vae, seed in (
     ("b0.25", 0), ("b4", 0), ("b1_committed", 0), ("b0.25", 5), ("b1_committed", 5), ("b0.25", 10), ("b1_committed", 10))])
 def test_the_beta_comparison_quotes_its_sweeps(name):
-    means = json.loads((RESULTS / "vae_beta" / name).read_text())["LGPS"]
+    means = _load(f"vae_beta/{name}")["LGPS"]
     quoted = " / ".join(f"{means[b]['mean']:.1f}" for b in ("10", "20", "40", "80", "160", "320", "340", "all")) + " %"
     text = RECORD
     assert quoted in text, f"RESULTS.md does not quote {name}: {quoted}"
@@ -236,7 +236,7 @@ def test_the_beta_comparison_quotes_its_sweeps(name):
     ("ls2.0", "lengthscale", 2.0, "2.0 gives"), ("ard", "hyperparameters", "ard", "(`--hyperparameters ard`) give"),
     ("ind64", "num_inducing", 64, "(`--inducing 64`)"), ("steps50", "steps", 50, "(`--gp-steps 50`)")])
 def test_the_gp_ablations_quote_their_sweeps(name, field, value, lead):
-    run = json.loads((RESULTS / "gp_ablations" / f"{name}_sweep.json").read_text())
+    run = _load(f"gp_ablations/{name}_sweep.json")
     assert run["_meta"]["gp_config"][field] == value
     means = [run["LGPS"][b]["mean"] for b in ("10", "20", "40", "80", "160", "320", "all")]
     quoted = f"{lead} " + " / ".join(f"{m:.1f}" for m in means) + f" % ({sum(means) / 7:.1f} %)"
@@ -244,7 +244,7 @@ def test_the_gp_ablations_quote_their_sweeps(name, field, value, lead):
 
 
 def test_the_elbo_predictive_comparison_quotes_its_sweep():
-    timings = json.loads((RESULTS / "elbo_predictive" / "elbo_predictive_sweep.json").read_text())["_meta"]["timings"]
+    timings = _load("elbo_predictive/elbo_predictive_sweep.json")["_meta"]["timings"]
     q, g = timings["LGPS-quadratic"], timings["LGPS"]
     faster = f"{g['sweep_seconds'] / q['sweep_seconds']:.1f}x faster vmapped"
     looped = f"{g['loop_seconds'] / q['loop_seconds']:.1f}x looped"
@@ -406,8 +406,8 @@ def test_the_implicit_negatives_fresh_splits_are_quoted():
 
 
 def test_the_encoder_precision_check_is_quoted():
-    gpu = json.loads((RESULTS / "gpu" / "encoder_precision_gpu.json").read_text())
-    cpu = json.loads((RESULTS / "encoder_precision_cpu.json").read_text())
+    gpu = _load("gpu/encoder_precision_gpu.json")
+    cpu = _load("encoder_precision_cpu.json")
     assert gpu["scenes"] == cpu["scenes"] and gpu["codes"] == cpu["codes"]
     assert cpu["default_vs_highest"]["max_row_distance"] == 0.0  # the CPU computes float32 in full
     card, tf32, full = _card(gpu["_meta"]), gpu["default_vs_highest"], gpu["highest_vs_reference"]
@@ -425,7 +425,7 @@ def test_the_encoder_precision_check_is_quoted():
 
 
 def test_the_online_miss_on_cornell_is_explained_with_its_figures():
-    run = json.loads((RESULTS / "online.json").read_text())
+    run = _load("online.json")
 
     def score(mode: str, labels: int) -> float:
         curve = run[mode]
@@ -441,7 +441,7 @@ def test_the_online_miss_on_cornell_is_explained_with_its_figures():
 def test_the_negatives_only_comparison_is_quoted():
     from lgps_jax import gp
 
-    rules = json.loads((RESULTS / "negatives_only.json").read_text())["rules"]
+    rules = _load("negatives_only.json")["rules"]
     means = {rule: [v["mean"] for v in by_size.values()] for rule, by_size in rules.items()}
     # Without a positive LGPS chooses at random: its score is the random candidate's for every K.
     np.testing.assert_allclose(means["LGPS"], means["random"], atol=1e-9)
@@ -460,12 +460,12 @@ def test_the_negatives_only_comparison_is_quoted():
 
 
 def test_the_twenty_replicate_online_run_is_quoted():
-    run = json.loads((RESULTS / "online_20" / "online_20.json").read_text())
+    run = _load("online_20/online_20.json")
     target = run["_meta"]["target_80"]
     assert run["_meta"]["replicates"] == 20 and target["offline_labels"] == target["corrections"]
     # Rerun at the default 256 inducing points: the sessions keep their own count, so only the
     # offline curve, beyond 128 labels' worth of codes, may move.
-    before = json.loads((RESULTS / "m128" / "online_20" / "online_20.json").read_text())
+    before = _load("m128/online_20/online_20.json")
     assert run["_meta"]["gp_config"]["num_inducing"] == 256 and before["_meta"]["gp_config"]["num_inducing"] == 128
     assert all(run[mode] == before[mode] for mode in ("corrections", "corrections + active (BALD)"))
     assert run["_meta"]["target_80"] == before["_meta"]["target_80"]
@@ -491,7 +491,7 @@ def test_the_twenty_replicate_online_run_is_quoted():
 
 
 def test_the_online_runs_are_quoted():
-    runs = {name: json.loads((RESULTS / f"{name}.json").read_text()) for name in ("online", "online_sim")}
+    runs = {name: _load(f"{name}.json") for name in ("online", "online_sim")}
     readme = FLAT["README.md"]
 
     def end(run, mode):
@@ -523,8 +523,8 @@ def test_the_online_runs_are_quoted():
 
 
 def test_the_default_sweep_speed_is_quoted():
-    cpu = json.loads((RESULTS / "cornell_sweep.json").read_text())["_meta"]["timings"]["LGPS"]
-    gpu = {name: json.loads((RESULTS / "gpu" / f"table_h200_{name}_sweep.json").read_text())["_meta"]
+    cpu = _load("cornell_sweep.json")["_meta"]["timings"]["LGPS"]
+    gpu = {name: _load(f"gpu/table_h200_{name}_sweep.json")["_meta"]
            for name in ("default", "without")}
     for name, meta in gpu.items():
         assert _card(meta) == "H200" and (meta["implicit_negatives"] is None) == (name == "without")
@@ -541,9 +541,9 @@ def test_the_default_sweep_speed_is_quoted():
 
 def test_the_size_groups_gpu_speed_is_quoted():
     """The H200 figures of four size groups against one size, both from one session's calls."""
-    runs = {(name, g): json.loads((RESULTS / "gpu" / "size_groups_h200" / f"{name}_g{g}_sweep.json").read_text())["_meta"]
+    runs = {(name, g): _load(f"gpu/size_groups_h200/{name}_g{g}_sweep.json")["_meta"]
             for name in ("table", "every_budget") for g in (1, 4)}
-    cpu = json.loads((RESULTS / "cornell_sweep.json").read_text())["_meta"]["timings"]["LGPS"]
+    cpu = _load("cornell_sweep.json")["_meta"]["timings"]["LGPS"]
     t = {key: meta["timings"] for key, meta in runs.items()}
     for (name, g), meta in runs.items():
         assert _card(meta) == "H200" and meta["implicit_negatives"] is not None
@@ -562,7 +562,7 @@ def test_the_size_groups_gpu_speed_is_quoted():
             f"{speed['table', 1]:.1f}x and {speed['every_budget', 1]:.1f}x at one size in the same session (the quadratic "
             f"form, whose vmapped call they hardly change, {quad['table', 4]:.1f}x and {quad['every_budget', 4]:.1f}x, against {quad['table', 1]:.1f}x and "
             f"{quad['every_budget', 1]:.1f}x)") in RECORD
-    pairs = {name: json.loads((RESULTS / "gpu" / "size_groups_h200" / f"paired_{name}.json").read_text())["methods"]["LGPS"]
+    pairs = {name: _load(f"gpu/size_groups_h200/paired_{name}.json")["methods"]["LGPS"]
              for name in ("table", "every_budget")}
     p, e = pairs["table"], pairs["every_budget"]
     assert (f"the same grasp in {p['same_grasp']} of {p['trials']:,}, {p['gained']} verdicts gained, {p['lost']} lost; "
@@ -572,7 +572,7 @@ def test_the_size_groups_gpu_speed_is_quoted():
         lead = "table (40 fits), vmapped against looped" if name == "table" else "every budget (290 fits)"
         assert f"{lead}: LGPS {pair((name, 4))}" in RECORD
         assert f"LGPS-quadratic {pair((name, 4), 'LGPS-quadratic')}" in RECORD
-    full = json.loads((RESULTS / "gpu" / "size_groups_h200" / "every_budget_g4_sweep.json").read_text())["LGPS"]["340"]
+    full = _load("gpu/size_groups_h200/every_budget_g4_sweep.json")["LGPS"]["340"]
     assert f"in four groups an H200 gives {full['mean']:.1f} %" in RECORD
 
 
@@ -588,7 +588,7 @@ def test_the_gpu_sweep_at_the_default_256_inducing_points_is_quoted():
         assert all(m["includes_compile"] is False and m["size_groups"] == 4 for m in meta["timings"].values())
     table, full = runs["table_m256"]["timings"], runs["full_m256"]["timings"]["LGPS"]
     quad_full = runs["full_quadratic_m256"]["timings"]["LGPS-quadratic"]
-    cpu = json.loads((RESULTS / "cornell_sweep.json").read_text())["_meta"]["timings"]["LGPS"]
+    cpu = _load("cornell_sweep.json")["_meta"]["timings"]["LGPS"]
 
     def pair(m):
         return f"{m['sweep_seconds']:.2f} s against {m['loop_seconds']:.2f} s ({m['speedup']:.1f}x)"
@@ -611,9 +611,9 @@ def test_the_gpu_sweep_at_the_default_256_inducing_points_is_quoted():
 
 def test_the_size_groups_speed_and_choices_are_quoted():
     # Measured at the default of the time, 128 inducing points, as the one-size runs were.
-    cpu = json.loads((RESULTS / "m128" / "cornell_sweep.json").read_text())["_meta"]["timings"]["LGPS"]
-    full = json.loads((RESULTS / "m128" / "cornell_full_sweep.json").read_text())["_meta"]["timings"]["LGPS"]
-    one = {name: json.loads((RESULTS / "size_groups" / f"one_size_{name}_sweep.json").read_text())["_meta"]["timings"]
+    cpu = _load("m128/cornell_sweep.json")["_meta"]["timings"]["LGPS"]
+    full = _load("m128/cornell_full_sweep.json")["_meta"]["timings"]["LGPS"]
+    one = {name: _load(f"size_groups/one_size_{name}_sweep.json")["_meta"]["timings"]
            for name in ("table", "every_budget")}
     assert cpu["size_groups"] == full["size_groups"] == 4 and "in four groups of similar label counts" in RECORD
     assert f"{cpu['padded_rows']:,} label rows computed instead of {one['table']['LGPS']['fits'] * 7539:,}" in RECORD
@@ -624,7 +624,7 @@ def test_the_size_groups_speed_and_choices_are_quoted():
             f"{one['every_budget']['LGPS']['sweep_seconds'] / full['sweep_seconds']:.1f}x "
             f"({full['sweep_seconds']:.0f} s instead of {one['every_budget']['LGPS']['sweep_seconds']:,.0f} s; "
             f"{full['padded_rows']:,} rows") in RECORD
-    pairs = {name: json.loads((RESULTS / "size_groups" / f"paired_{name}.json").read_text())["methods"]
+    pairs = {name: _load(f"size_groups/paired_{name}.json")["methods"]
              for name in ("table", "every_budget")}
     t, e = pairs["table"]["LGPS"], pairs["every_budget"]["LGPS"]
     assert (f"of the table's {t['trials']:,} LGPS choices {t['same_grasp']} are the same grasp as at one size "
@@ -635,7 +635,7 @@ def test_the_size_groups_speed_and_choices_are_quoted():
 
 
 def test_the_default_against_the_former_default_is_quoted():
-    pairs = {name: json.loads((RESULTS / "implicit_negatives" / f"paired_default_{name}.json").read_text())["methods"]
+    pairs = {name: _load(f"implicit_negatives/paired_default_{name}.json")["methods"]
              for name in ("table", "every_budget")}
     table, every = pairs["table"]["LGPS"], pairs["every_budget"]["LGPS"]
     assert (f"the default gains {table['gained']} choices and loses {table['lost']} "
@@ -648,17 +648,17 @@ def test_the_default_against_the_former_default_is_quoted():
 
 
 def test_the_every_budget_h100_runs_of_the_default_are_quoted():
-    runs = {name: json.loads((RESULTS / "gpu" / f"every_budget_h100_{name}_sweep.json").read_text())
+    runs = {name: _load(f"gpu/every_budget_h100_{name}_sweep.json")
             for name in ("default", "without")}
     for name, run in runs.items():
         assert _card(run["_meta"]) == "H100" and (run["_meta"]["implicit_negatives"] is None) == (name == "without")
     h100 = runs["default"]["LGPS"]["340"]["mean"]
-    at340 = {m: json.loads((RESULTS / folder / "cornell_full_sweep.json").read_text())["LGPS"]["340"]["mean"]
+    at340 = {m: _load(f"{folder}/cornell_full_sweep.json")["LGPS"]["340"]["mean"]
              for m, folder in ((256, "."), (128, "m128"))}
-    h200 = [json.loads((RESULTS / path).read_text())["LGPS"]["340"]["mean"]
+    h200 = [_load(path)["LGPS"]["340"]["mean"]
             for path in ("inducing512/s0_m256_sweep.json", "gpu/m256_h200/full_m256_sweep.json")]
     # The H100 ran the fits padded to one size, as the CPU did before size groups: one choice apart.
-    one_size = json.loads((RESULTS / "size_groups" / "one_size_every_budget_sweep.json").read_text())
+    one_size = _load("size_groups/one_size_every_budget_sweep.json")
     assert h100 == pytest.approx(one_size["LGPS"]["340"]["mean"] + 100 / 125)
     assert at340[256] >= 90 and f"| {at340[256]:.1f} %, " in README
     assert (f">= 90 %: met ({at340[128]:.1f} % with the 128 inducing points of the default before 2026-12-25) |"
@@ -683,7 +683,7 @@ def test_the_online_target_read_as_a_score_of_80_percent_is_quoted():
 
     shown = []
     for name in ("online", "online_sim"):
-        run = json.loads((RESULTS / f"{name}.json").read_text())
+        run = _load(f"{name}.json")
         offline, corrections = first(run["offline (random labels)"]), first(run["corrections"])
         shown.append((offline, corrections, corrections / offline))
     (co, cc, cr), (so, sc, sr) = shown
@@ -729,7 +729,7 @@ def test_the_inducing_points_runs_are_quoted():
     assert (f"they score {m512:.1f} % against {m128:.1f} % from 110 labels on, but {at340_512:.1f} % against "
             f"{at340_128:.1f} % at 340 labels") in RECORD
     cpu = json.loads((folder / "table_cpu_m512_sweep.json").read_text())
-    committed = json.loads((RESULTS / "m128" / "cornell_sweep.json").read_text())  # the 128-point default of the time
+    committed = _load("m128/cornell_sweep.json")  # the 128-point default of the time
     seconds = (cpu["_meta"]["timings"]["LGPS"]["sweep_seconds"], committed["_meta"]["timings"]["LGPS"]["sweep_seconds"])
     assert cpu["_meta"]["gp_config"]["num_inducing"] == 512 and cpu["_meta"]["machine"]["backend"] == "cpu"
     assert f"takes {seconds[0]:.1f} s against {seconds[1]:.1f} s at 128 ({seconds[0] / seconds[1]:.1f}x)" in RECORD
@@ -790,7 +790,7 @@ def test_the_minibatch_runs_are_quoted():
     def paired(name: str) -> dict:
         return json.loads((folder / f"{name}.json").read_text())["methods"]["LGPS"]
 
-    committed = json.loads((RESULTS / "m128" / "cornell_sweep.json").read_text())  # the 128-point default of the time
+    committed = _load("m128/cornell_sweep.json")  # the 128-point default of the time
     cpu = {b: run(f"cpu/b{b}_s100") for b in (512, 1024, 2048)}
     for b, (scores, timing, meta) in cpu.items():
         assert meta["gp_config"]["batch_size"] == b and meta["machine"]["backend"] == "cpu"
@@ -836,7 +836,7 @@ def _sci(x: float, digits: int = 2) -> str:
 
 def test_the_flop_floor_of_the_gpu_sweeps_is_quoted():
     """experiments/flop_floor.py on the H200 runs: what bounds the ratio at 256 points by arithmetic."""
-    floor = json.loads((RESULTS / "gpu" / "flop_floor.json").read_text())
+    floor = _load("gpu/flop_floor.json")
     runs = {(Path(r["run"]).stem.removesuffix("_sweep"), r["method"]): r for r in floor["runs"]}
     assert floor["peak_tflops"] == 66.9 and all(r["device"] == "NVIDIA H200" for r in runs.values())
     for r in runs.values():  # each bound from its own committed run's timings
@@ -860,7 +860,7 @@ def test_the_flop_floor_of_the_gpu_sweeps_is_quoted():
 
 def test_the_cpu_flop_floor_is_quoted():
     """flop_floor on the CPU's steady table run, at this machine's own measured product rate."""
-    floor = json.loads((RESULTS / "cpu_floor" / "flop_floor_cpu.json").read_text())
+    floor = _load("cpu_floor/flop_floor_cpu.json")
     (run,) = floor["runs"]
     assert run["device"] == "cpu" and run["includes_compile"] is False and floor["peak_source"].startswith("measured")
     need = run["floor_seconds"] / (run["loop_seconds"] / 3)  # the peak fraction that 3x would take
@@ -973,7 +973,7 @@ def test_the_openblas_comparison_is_quoted():
             f"{t['default']['speedup']:.2f}x and {t['pair1/default']['speedup']:.2f}x)") in RECORD
     gains = [t[f"{p}default"][k] / t[f"{p}one_thread"][k] for p in ("", "pair1/") for k in ("sweep_seconds", "loop_seconds")]
     assert 1.05 < min(gains) and max(gains) < 1.35  # "1.1-1.3x faster on both sides"
-    committed = json.loads((RESULTS / "cornell_sweep.json").read_text())["LGPS"]
+    committed = _load("cornell_sweep.json")["LGPS"]
     assert json.loads((folder / "default_table_sweep.json").read_text())["LGPS"] == committed  # reproduces it
     paired = json.loads((folder / "paired_one_thread.json").read_text())["methods"]["LGPS"]
     assert (f"the same grasp in {paired['same_grasp']} of the {paired['trials']:,} LGPS choices, {paired['gained']} "
